@@ -24,9 +24,12 @@
 //! blocks whose upper bound reaches that lower bound (one or two in 157 per sweep) are recomputed exactly in
 //! f32, in block order, so the selected atoms, and the result, are bitwise those of the f32 kernel (set
 //! `CODEDCAM_NO_HALF` to compare). Where the processor has AVX512-FP16 (Sapphire Rapids and later) the
-//! approximate scores are multiply-adds in half precision too (`vfmadd231ph`, 32 lanes, four chains, a wider
-//! but still rigorous bound; `CODEDCAM_NO_FP16` turns it off). The tables and the per-thread buffers ask Linux
-//! for transparent huge pages, since their rows are read at random a few KiB apart. Masks with many distinct
+//! approximate scores are multiply-adds in half precision too (`vfmadd231ph`, 32 lanes, a wider but still
+//! rigorous bound; `CODEDCAM_NO_FP16` turns it off), blocked for the L1 cache: the rows of a group of about
+//! seven patch positions (all patterns, ~30 KiB) serve every patch of the band before the next group, the
+//! partial sums wait in half precision, and the last group reduces them to one bound per (patch, block). The
+//! tables and the per-thread buffers start on cache lines and ask Linux for transparent huge pages, since
+//! their rows are read at random a few KiB apart. Masks with many distinct
 //! patterns (random or real-valued masks) take the direct path: each patch's `A_p` is computed into a
 //! per-thread buffer and the same kernel runs on it.
 //!
@@ -565,17 +568,17 @@ fn detect_isa() -> Isa {
 enum Rows {
     /// `table[((b·n + j)·P + pattern)·BK + lane]`.
     Table {
-        table: Vec<f32>,
+        table: LineBuf<f32>,
         /// The same table in IEEE half precision (AVX-512 only, else empty): later sweeps read it to skip
         /// the blocks that cannot hold a better atom, and recompute the others exactly from `table`.
-        half: Vec<u16>,
+        half: LineBuf<u16>,
         /// Whether the later sweeps may also multiply in half precision (AVX512-FP16 detected and the table's
         /// values small enough that no half-precision sum can overflow).
         fp16: bool,
         patterns: usize,
     },
     /// The dictionary regrouped as `dt[((b·T + t)·n + j)·BK + lane]`; rows are formed per patch.
-    Direct { dt: Vec<f32> },
+    Direct { dt: LineBuf<f32> },
 }
 
 struct Problem<'a> {
@@ -663,7 +666,7 @@ impl<'a> Problem<'a> {
         let atoms_std = atoms; // rows may be strided; index through the view
         let rows = if !too_many {
             let np = patterns.len();
-            let mut table = zeroed_huge::<f32>(nb * n * np * BK);
+            let mut table = LineBuf::<f32>::zeroed(nb * n * np * BK);
             table
                 .par_chunks_mut(n * np * BK)
                 .enumerate()
@@ -689,7 +692,7 @@ impl<'a> Problem<'a> {
                 });
             let isa = detect_isa();
             let half = to_half(&table, isa);
-            let fp16 = !half.is_empty() && fp16_allowed(&table, n);
+            let fp16 = !half.is_empty() && fp16_allowed(&table, n, np);
             Rows::Table {
                 table,
                 half,
@@ -698,7 +701,7 @@ impl<'a> Problem<'a> {
             }
         } else {
             pattern_of = Vec::new();
-            let mut dt = vec![0f32; nb * t * n * BK];
+            let mut dt = LineBuf::<f32>::zeroed(nb * t * n * BK);
             dt.par_chunks_mut(t * n * BK)
                 .enumerate()
                 .for_each(|(b, blk)| {
@@ -1017,18 +1020,36 @@ impl<'a> Problem<'a> {
                     // SAFETY: `half` is only built when AVX-512 was detected at run time, and `fp16` only
                     // when AVX512-FP16 and AVX512-BW were.
                     unsafe {
-                        half_residuals(&s.active, n, &s.r, &s.rnorm, &mut s.r16);
+                        half_residuals(
+                            &s.active,
+                            n,
+                            &s.r,
+                            &s.rnorm,
+                            &s.offs,
+                            &mut s.r16,
+                            &mut s.offs_act,
+                            &mut s.rn,
+                        );
                         pass.run_avx512_half::<true>(
                             HalfInputs {
                                 half,
                                 r16: &s.r16,
+                                offs_act: &s.offs_act,
                                 rnorm: &s.rnorm,
                                 invn: &s.invn,
                                 sinvn: &s.sinvn,
+                                smax: &s.smax,
+                                sinv16: &s.sinv16,
+                                rn: &s.rn,
                             },
                             &mut s.best,
                             &mut s.bup,
                             &mut s.lb,
+                            Fp16Buffers {
+                                acc16: &mut s.acc16,
+                                out16: &mut s.out16,
+                                out32: &mut s.out32,
+                            },
                         )
                     };
                 } else {
@@ -1038,28 +1059,37 @@ impl<'a> Problem<'a> {
                             HalfInputs {
                                 half,
                                 r16: &[],
+                                offs_act: &[],
                                 rnorm: &s.rnorm,
                                 invn: &s.invn,
                                 sinvn: &s.sinvn,
+                                smax: &s.smax,
+                                sinv16: &[],
+                                rn: &[],
                             },
                             &mut s.best,
                             &mut s.bup,
                             &mut s.lb,
+                            Fp16Buffers {
+                                acc16: &mut [],
+                                out16: &mut [],
+                                out32: &mut [],
+                            },
                         )
                     };
                 }
             } else {
                 pass.run(self.isa, first, &mut s.best, &mut s.invn);
-                if first && !s.sinvn.is_empty() {
+                if first && !s.smax.is_empty() {
                     for b in 0..self.nb {
                         for &p in &s.active {
                             let base = (b * s.g + p as usize) * BK;
-                            for (d, &v) in s.sinvn[base..base + BK]
-                                .iter_mut()
-                                .zip(&s.invn[base..base + BK])
-                            {
-                                *d = v.sqrt();
-                            }
+                            let src = &s.invn[base..base + BK];
+                            s.smax[b * s.g + p as usize] = if s.sinv16.is_empty() {
+                                sqrt_max(src, &mut s.sinvn[base..base + BK])
+                            } else {
+                                sqrt_max_half(src, &mut s.sinv16[base..base + BK])
+                            };
                         }
                     }
                 }
@@ -1139,6 +1169,9 @@ impl<'a> Problem<'a> {
         if let Some(v) = s.sinvn.get_mut((b * s.g + p) * BK + lane) {
             *v = 0.0;
         }
+        if let Some(v) = s.sinv16.get_mut((b * s.g + p) * BK + lane) {
+            *v = 0;
+        }
         let nsel = i + 1;
         s.nsel[p] = nsel as u8;
         // Solve L Lᵀ γ = rhs.
@@ -1181,8 +1214,14 @@ struct Scratch {
     offs: Vec<u32>,
     y: Vec<f32>,
     r: Vec<f32>,
-    /// The residuals scaled to unit norm, in IEEE half precision (the AVX512-FP16 sweep).
-    r16: Vec<u16>,
+    /// The residuals of the active patches scaled to unit norm, in IEEE half precision, each value twice
+    /// (one 32-bit broadcast fills a vector), `[active patch][j]` (the AVX512-FP16 sweep).
+    r16: Vec<u32>,
+    /// The row offsets `offs` of the active patches, `[active patch][j]` (the AVX512-FP16 sweep).
+    offs_act: Vec<u32>,
+    /// Per active patch, its 64 half-precision partial correlations with the block in use (the AVX512-FP16
+    /// sweep).
+    acc16: Vec<Acc16>,
     /// Per (active patch, block): an upper bound on the block's best score (half-precision sweeps).
     bup: Vec<f32>,
     /// Per active patch: a lower bound on the best score of the sweep.
@@ -1199,14 +1238,24 @@ struct Scratch {
     gamma: Vec<f64>,
     best: Vec<(f32, u32)>,
     /// Inverse squared column norms `1/ν²`, `[block][patch][lane]` (0 for invisible or selected atoms).
-    invn: Vec<f32>,
+    invn: LineBuf<f32>,
     /// `√invn`, filled after the first sweep for the half-precision sweeps.
-    sinvn: Vec<f32>,
+    sinvn: LineBuf<f32>,
+    /// `√invn` in half precision (the AVX512-FP16 sweep, instead of `sinvn`).
+    sinv16: LineBuf<u16>,
+    /// The largest `√invn` of each (block, patch), `[block][patch]`, filled with `sinvn` or `sinv16`.
+    smax: Vec<f32>,
+    /// `‖r‖` per active patch (the AVX512-FP16 sweep).
+    rn: Vec<f32>,
+    /// Per active patch, the largest approximate normalised correlation of the block in use, in half
+    /// precision and in f32 (the AVX512-FP16 sweep; padded to whole vectors).
+    out16: Vec<u16>,
+    out32: Vec<f32>,
     /// Patches in the current group (the stride of `invn`).
     g: usize,
     active: Vec<u32>,
     est: Vec<f32>,
-    direct: Vec<f32>,
+    direct: LineBuf<f32>,
 }
 
 impl Scratch {
@@ -1215,14 +1264,16 @@ impl Scratch {
         let cap = pb.sparsity;
         let t = pb.mask.dim().0;
         let direct = match pb.rows {
-            Rows::Direct { .. } => vec![0f32; pb.nb * n * BK],
-            Rows::Table { .. } => Vec::new(),
+            Rows::Direct { .. } => LineBuf::<f32>::zeroed(pb.nb * n * BK),
+            Rows::Table { .. } => LineBuf::default(),
         };
         Scratch {
             offs: vec![0; g * n],
             y: vec![0.0; g * n],
             r: vec![0.0; g * n],
             r16: vec![0; g * n],
+            offs_act: vec![0; g * n],
+            acc16: vec![Acc16([0; BK]); g],
             bup: vec![0.0; g * pb.nb],
             lb: vec![0.0; g],
             eps: vec![0.0; g],
@@ -1236,11 +1287,28 @@ impl Scratch {
             chol: vec![0.0; g * cap * cap],
             gamma: vec![0.0; cap],
             best: vec![(0.0, u32::MAX); g],
-            invn: zeroed_huge::<f32>(g * pb.nb * BK),
+            invn: LineBuf::<f32>::zeroed(g * pb.nb * BK),
             sinvn: match pb.rows {
-                Rows::Table { ref half, .. } if !half.is_empty() => {
-                    zeroed_huge::<f32>(g * pb.nb * BK)
-                }
+                Rows::Table {
+                    ref half,
+                    fp16: false,
+                    ..
+                } if !half.is_empty() => LineBuf::<f32>::zeroed(g * pb.nb * BK),
+                _ => LineBuf::default(),
+            },
+            sinv16: match pb.rows {
+                Rows::Table {
+                    ref half,
+                    fp16: true,
+                    ..
+                } if !half.is_empty() => LineBuf::<u16>::zeroed(g * pb.nb * BK),
+                _ => LineBuf::default(),
+            },
+            rn: vec![0.0; g],
+            out16: vec![0; g.next_multiple_of(16)],
+            out32: vec![0.0; g.next_multiple_of(16)],
+            smax: match pb.rows {
+                Rows::Table { ref half, .. } if !half.is_empty() => vec![0f32; g * pb.nb],
                 _ => Vec::new(),
             },
             g,
@@ -1388,11 +1456,11 @@ macro_rules! pass_body {
 
 /// The table in IEEE half precision (round to nearest), or empty when the AVX-512 half-precision sweep is not
 /// used.
-fn to_half(table: &[f32], isa: Isa) -> Vec<u16> {
+fn to_half(table: &[f32], isa: Isa) -> LineBuf<u16> {
     if isa != Isa::Avx512 || std::env::var_os("CODEDCAM_NO_HALF").is_some() {
-        return Vec::new();
+        return LineBuf::default();
     }
-    let mut half = zeroed_huge::<u16>(table.len());
+    let mut half = LineBuf::<u16>::zeroed(table.len());
     #[cfg(target_arch = "x86_64")]
     half.par_chunks_mut(1 << 16)
         .zip(table.par_chunks(1 << 16))
@@ -1432,32 +1500,61 @@ unsafe fn to_half_avx512(t: &[f32], h: &mut [u16]) {
     }
 }
 
-/// A zeroed vector of `len` values whose memory the kernel is asked to back with transparent huge pages
-/// (Linux `madvise(MADV_HUGEPAGE)`, before the pages are touched): the gathered tables are read at random
-/// rows a few KiB apart, and with 4 KiB pages nearly every row is a TLB miss. Elsewhere, or when the
-/// kernel declines, it is an ordinary vector.
-fn zeroed_huge<T: Copy + Default>(len: usize) -> Vec<T> {
-    // Zero values come from the allocator's zeroed pages (untouched until first written), so the advice
-    // below still applies to them.
-    let v: Vec<T> = vec![T::default(); len];
-    #[cfg(target_os = "linux")]
-    {
-        const HUGE: usize = 2 << 20;
-        let bytes = len * std::mem::size_of::<T>();
-        if bytes >= 2 * HUGE {
-            let start = v.as_ptr() as usize;
-            let lo = start.next_multiple_of(HUGE);
-            let hi = (start + bytes) / HUGE * HUGE;
-            if hi > lo {
-                // SAFETY: [lo, hi) lies inside the vector's allocation; MADV_HUGEPAGE only changes how the
-                // kernel backs the range and never its contents. A failure (e.g. THP disabled) is harmless.
-                unsafe {
-                    libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
+/// A zeroed buffer of values that starts on a cache line (64 bytes), so that no vector load of a table row
+/// straddles two lines, and whose memory the kernel is asked to back with transparent huge pages (Linux
+/// `madvise(MADV_HUGEPAGE)`, before the pages are touched): the gathered tables are read at random rows a
+/// few KiB apart, and with 4 KiB pages nearly every row is a TLB miss. Elsewhere, or when the kernel
+/// declines, the memory is ordinary. It reads as a slice.
+#[derive(Default)]
+struct LineBuf<T> {
+    buf: Vec<T>,
+    off: usize,
+    len: usize,
+}
+
+impl<T: Copy + Default> LineBuf<T> {
+    /// `len` zeros, aligned to 64 bytes (`size_of::<T>()` must divide 64).
+    fn zeroed(len: usize) -> Self {
+        const LINE: usize = 64;
+        let size = std::mem::size_of::<T>().max(1);
+        assert!(LINE.is_multiple_of(size), "LineBuf values must divide a cache line");
+        // Zero values come from the allocator's zeroed pages (untouched until first written), so the advice
+        // below still applies to them.
+        let buf: Vec<T> = vec![T::default(); len + LINE / size];
+        let start = buf.as_ptr() as usize;
+        let off = (start.next_multiple_of(LINE) - start) / size;
+        #[cfg(target_os = "linux")]
+        {
+            const HUGE: usize = 2 << 20;
+            let bytes = buf.len() * size;
+            if bytes >= 2 * HUGE {
+                let lo = start.next_multiple_of(HUGE);
+                let hi = (start + bytes) / HUGE * HUGE;
+                if hi > lo {
+                    // SAFETY: [lo, hi) lies inside the vector's allocation; MADV_HUGEPAGE only changes how
+                    // the kernel backs the range and never its contents. A failure (e.g. THP disabled) is
+                    // harmless.
+                    unsafe {
+                        libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
+                    }
                 }
             }
         }
+        LineBuf { buf, off, len }
     }
-    v
+}
+
+impl<T> std::ops::Deref for LineBuf<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &self.buf[self.off..self.off + self.len]
+    }
+}
+
+impl<T> std::ops::DerefMut for LineBuf<T> {
+    fn deref_mut(&mut self) -> &mut [T] {
+        &mut self.buf[self.off..self.off + self.len]
+    }
 }
 
 /// The read-only inputs of a half-precision sweep.
@@ -1465,25 +1562,53 @@ fn zeroed_huge<T: Copy + Default>(len: usize) -> Vec<T> {
 struct HalfInputs<'a> {
     /// The table in half precision.
     half: &'a [u16],
-    /// The unit-norm residuals in half precision (AVX512-FP16 only, else empty).
-    r16: &'a [u16],
+    /// The unit-norm residuals of the active patches in half precision, each value twice, `[active][j]`
+    /// (AVX512-FP16 only, else empty).
+    r16: &'a [u32],
+    /// The row offsets of the active patches, `[active][j]` (AVX512-FP16 only, else empty).
+    offs_act: &'a [u32],
     /// Squared residual norms.
     rnorm: &'a [f64],
     /// Inverse squared column norms.
     invn: &'a [f32],
     /// Their square roots.
     sinvn: &'a [f32],
+    /// The largest square root per (block, patch).
+    smax: &'a [f32],
+    /// The square roots in half precision, `[block][patch][lane]` (AVX512-FP16 only, else empty).
+    sinv16: &'a [u16],
+    /// `‖r‖` of the active patches (AVX512-FP16 only, else empty).
+    rn: &'a [f32],
+}
+
+/// The per-thread buffers of the AVX512-FP16 sweep.
+struct Fp16Buffers<'a> {
+    acc16: &'a mut [Acc16],
+    out16: &'a mut [u16],
+    out32: &'a mut [f32],
+}
+
+/// The 64 half-precision partial correlations of one patch with one block of atoms (one cache line pair).
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Acc16([u16; BK]);
+
+/// Positions `j` per group of the blocked AVX512-FP16 sweep: the table rows of a group (`group · patterns`
+/// rows of 64 halves) should stay in the 48 KiB L1 data cache beside the streamed partial sums.
+fn fp16_group_size(n: usize, patterns: usize) -> usize {
+    const BUDGET: usize = 30 * 1024;
+    (BUDGET / (patterns.max(1) * BK * 2)).clamp(1, n.clamp(1, FP16_MAX_GROUP))
 }
 
 /// Whether the later sweeps may multiply in half precision (AVX512-FP16): the processor has it,
 /// `CODEDCAM_NO_FP16` is unset, and every half-precision partial sum of `n` products of a unit-norm residual
 /// with the table stays far below the half-precision maximum (65 504).
-fn fp16_allowed(table: &[f32], n: usize) -> bool {
+fn fp16_allowed(table: &[f32], n: usize, patterns: usize) -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         if !(is_x86_feature_detected!("avx512fp16") && is_x86_feature_detected!("avx512bw"))
             || std::env::var_os("CODEDCAM_NO_FP16").is_some()
-            || fp16_margins(n).0 > 0.05
+            || fp16_margins(n, fp16_group_size(n, patterns)).0 > 0.05
         {
             return false;
         }
@@ -1491,23 +1616,30 @@ fn fp16_allowed(table: &[f32], n: usize) -> bool {
             .par_chunks(1 << 16)
             .map(|c| c.iter().fold(0f32, |a, &v| a.max(v.abs())))
             .reduce(|| 0.0, f32::max);
-        amax.is_finite() && amax * n as f32 <= 30000.0
+        // No partial sum overflows, and every column's squared norm stays below 2²⁷, so that `√(1/q)` is a
+        // normal half-precision number.
+        amax.is_finite()
+            && amax * n as f32 <= 30000.0
+            && (n as f64) * (amax as f64) * (amax as f64) <= 2f64.powi(27)
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (table, n);
+        let _ = (table, n, patterns);
         false
     }
 }
 
-/// The margins `(rel, abs)` of the half-precision correlation of `n` rows with a unit-norm residual, accumulated
-/// in four chains (the longest has `L = ⌊n/4⌋ + n mod 4` multiply-adds): with `u = 2⁻¹¹`, rounding the residual
-/// and the table to half precision and `L` rounded multiply-adds give `|ĉ − c| ≤ (γ_L + 3u)·Σ|r̂_j||â_j| + abs`,
-/// `γ_L = L·u/(1 − L·u)`, `Σ|r̂_j||â_j| ≤ √q` (Cauchy–Schwarz), and `abs = n·2⁻²²` covers the subnormal range
-/// (spacing 2⁻²⁴). For 7×7 patches (`L = 13`) `rel ≈ 7.8·10⁻³`.
-fn fp16_margins(n: usize) -> (f32, f32) {
+/// The margins `(rel, abs)` of the half-precision correlation of `n` rows with a unit-norm residual, summed in
+/// groups of `group` rows (a chain of multiply-adds from zero per group, the group sums then added one after
+/// the other), so that no product goes through more than `L = group + ⌈n/group⌉ − 1` roundings: with
+/// `u = 2⁻¹¹`, rounding the residual and the table to half precision and `L` roundings give
+/// `|ĉ − c| ≤ (γ_L + 3u)·Σ|r̂_j||â_j| + abs`, `γ_L = L·u/(1 − L·u)`, `Σ|r̂_j||â_j| ≤ √q` (Cauchy–Schwarz), and
+/// `abs = n·2⁻²²` covers the subnormal range (spacing 2⁻²⁴). For 7×7 patches in groups of 7 (`L = 13`)
+/// `rel ≈ 7.8·10⁻³`.
+fn fp16_margins(n: usize, group: usize) -> (f32, f32) {
     let u = 2f64.powi(-11);
-    let l = (n / 4 + n % 4) as f64;
+    let group = group.clamp(1, n.max(1));
+    let l = (group + n.div_ceil(group)).saturating_sub(1) as f64;
     let gamma = if l * u < 0.5 {
         l * u / (1.0 - l * u)
     } else {
@@ -1516,18 +1648,31 @@ fn fp16_margins(n: usize) -> (f32, f32) {
     ((gamma + 3.0 * u) as f32, n as f32 * 2f32.powi(-22))
 }
 
-/// Writes, for every active patch, its residual scaled to unit norm in half precision into `r16`.
+/// Writes, for every active patch (in the order of `active`), its residual scaled to unit norm in half
+/// precision into `r16` (each value twice in a 32-bit word), its row offsets into `offs_act` and `‖r‖`
+/// into `rn`.
 ///
 /// # Safety
 /// AVX-512F must be available.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn half_residuals(active: &[u32], n: usize, r: &[f32], rnorm: &[f64], r16: &mut [u16]) {
+#[allow(clippy::too_many_arguments)]
+unsafe fn half_residuals(
+    active: &[u32],
+    n: usize,
+    r: &[f32],
+    rnorm: &[f64],
+    offs: &[u32],
+    r16: &mut [u32],
+    offs_act: &mut [u32],
+    rn: &mut [f32],
+) {
     use core::arch::x86_64::*;
-    for &p in active {
+    for (ai, &p) in active.iter().enumerate() {
         let p = p as usize;
         let sc = (1.0 / rnorm[p].sqrt()) as f32;
-        let (src, dst) = (&r[p * n..(p + 1) * n], &mut r16[p * n..(p + 1) * n]);
+        rn[ai] = rnorm[p].max(0.0).sqrt() as f32;
+        let (src, dst) = (&r[p * n..(p + 1) * n], &mut r16[ai * n..(ai + 1) * n]);
         for (sc16, dc16) in src.chunks(16).zip(dst.chunks_mut(16)) {
             let mut buf = [0f32; 16];
             for (b, &v) in buf.iter_mut().zip(sc16) {
@@ -1541,116 +1686,278 @@ unsafe fn half_residuals(active: &[u32], n: usize, r: &[f32], rnorm: &[f64], r16
                 );
                 _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, h);
             }
-            dc16.copy_from_slice(&out[..dc16.len()]);
+            for (d, &h) in dc16.iter_mut().zip(&out) {
+                *d = h as u32 * 0x1_0001;
+            }
         }
+        offs_act[ai * n..(ai + 1) * n].copy_from_slice(&offs[p * n..(p + 1) * n]);
     }
 }
 
-/// The approximate correlations of one patch with the 64 atoms of a block, multiplied in half precision
-/// (AVX512-FP16 `vfmadd231ph`, four accumulation chains of 64 lanes), summed in f32 and scaled back by
-/// `‖r‖ = √rnorm`: lane groups of 16 in the four vectors.
+/// One group of the blocked AVX512-FP16 sweep for `count` consecutive active patches (their data `stride`
+/// values apart in `offs` and `r16`, their partial sums consecutive in `acc`): for each patch, one chain of
+/// `vfmadd231ph` from zero over the group's rows (offset `offs[j]` into the block at `hp`, unit-norm residual
+/// `r16[j]`), unrolled, then added to the partial sums (`vaddph`) unless `first`. The `_last` kernels, for the
+/// last group, instead reduce the sums to `max_l |ĉ_l|·s_l` (`s = sinv16` of the patch, `sb + 128·pidx[i]`
+/// bytes) and store that one half per patch into `out`.
+macro_rules! fp16_group_kernels {
+    ($($name:ident, $last:ident: $($d:literal)+;)+) => {$(
+        /// # Safety
+        /// AVX512-FP16 and AVX512-BW must be available; for each of the `count` patches `i`,
+        /// `offs[i·stride + j]` and `r16[i·stride + j]` must be readable for every row `j` of the kernel,
+        /// `hp.add(o + 64)` readable for each such offset `o`, and `acc.add(i)` writable.
+        #[cfg(target_arch = "x86_64")]
+        #[allow(clippy::too_many_arguments)]
+        #[inline(always)]
+        unsafe fn $name(
+            hp: *const u16,
+            offs: *const u32,
+            r16: *const u32,
+            stride: usize,
+            count: usize,
+            acc: *mut Acc16,
+            first: bool,
+        ) {
+            if count == 0 {
+                return;
+            }
+            // SAFETY: the caller guarantees the features and that every address read or written is valid.
+            unsafe {
+                core::arch::asm!(
+                    "2:",
+                    "vpxord zmm0, zmm0, zmm0",
+                    "vpxord zmm1, zmm1, zmm1",
+                    $(
+                        concat!("mov {a:e}, dword ptr [{offs} + ", $d, "]"),
+                        concat!("vpbroadcastd zmm2, dword ptr [{r} + ", $d, "]"),
+                        "vfmadd231ph zmm0, zmm2, zmmword ptr [{hp} + {a} * 2]",
+                        "vfmadd231ph zmm1, zmm2, zmmword ptr [{hp} + {a} * 2 + 64]",
+                    )+
+                    "test {first:e}, {first:e}",
+                    "jnz 4f",
+                    "vaddph zmm0, zmm0, zmmword ptr [{acc}]",
+                    "vaddph zmm1, zmm1, zmmword ptr [{acc} + 64]",
+                    "4:",
+                    "vmovdqa64 zmmword ptr [{acc}], zmm0",
+                    "vmovdqa64 zmmword ptr [{acc} + 64], zmm1",
+                    "add {acc}, 128",
+                    "add {offs}, {stride}",
+                    "add {r}, {stride}",
+                    "dec {count}",
+                    "jnz 2b",
+                    hp = in(reg) hp,
+                    offs = inout(reg) offs => _,
+                    r = inout(reg) r16 => _,
+                    stride = in(reg) stride * 4,
+                    count = inout(reg) count => _,
+                    acc = inout(reg) acc => _,
+                    first = in(reg) first as u32,
+                    a = out(reg) _,
+                    out("zmm0") _, out("zmm1") _, out("zmm2") _,
+                    options(nostack),
+                );
+            }
+        }
+
+        /// # Safety
+        /// As for the other group kernels, and for each patch `i`, `sb + 128·pidx[i]` must be 128 readable
+        /// bytes and `out.add(i)` writable.
+        #[cfg(target_arch = "x86_64")]
+        #[allow(clippy::too_many_arguments)]
+        #[inline(always)]
+        unsafe fn $last(
+            hp: *const u16,
+            offs: *const u32,
+            r16: *const u32,
+            stride: usize,
+            count: usize,
+            acc: *const Acc16,
+            first: bool,
+            sb: *const u16,
+            pidx: *const u32,
+            out: *mut u16,
+        ) {
+            if count == 0 {
+                return;
+            }
+            // SAFETY: the caller guarantees the features and that every address read or written is valid.
+            unsafe {
+                core::arch::asm!(
+                    "mov {a:e}, 0x7fff7fff",
+                    "vpbroadcastd zmm3, {a:e}",
+                    "2:",
+                    "vpxord zmm0, zmm0, zmm0",
+                    "vpxord zmm1, zmm1, zmm1",
+                    $(
+                        concat!("mov {a:e}, dword ptr [{offs} + ", $d, "]"),
+                        concat!("vpbroadcastd zmm2, dword ptr [{r} + ", $d, "]"),
+                        "vfmadd231ph zmm0, zmm2, zmmword ptr [{hp} + {a} * 2]",
+                        "vfmadd231ph zmm1, zmm2, zmmword ptr [{hp} + {a} * 2 + 64]",
+                    )+
+                    "test {first:e}, {first:e}",
+                    "jnz 4f",
+                    "vaddph zmm0, zmm0, zmmword ptr [{acc}]",
+                    "vaddph zmm1, zmm1, zmmword ptr [{acc} + 64]",
+                    "4:",
+                    "mov {a:e}, dword ptr [{pidx}]",
+                    "shl {a}, 7",
+                    "vpandd zmm0, zmm0, zmm3",
+                    "vpandd zmm1, zmm1, zmm3",
+                    "vmulph zmm0, zmm0, zmmword ptr [{sb} + {a}]",
+                    "vmulph zmm1, zmm1, zmmword ptr [{sb} + {a} + 64]",
+                    "vmaxph zmm0, zmm0, zmm1",
+                    "vextracti64x4 ymm1, zmm0, 1",
+                    "vmaxph ymm0, ymm0, ymm1",
+                    "vextracti128 xmm1, ymm0, 1",
+                    "vmaxph xmm0, xmm0, xmm1",
+                    "vpshufd xmm1, xmm0, 0x4e",
+                    "vmaxph xmm0, xmm0, xmm1",
+                    "vpshufd xmm1, xmm0, 0xb1",
+                    "vmaxph xmm0, xmm0, xmm1",
+                    "vpsrld xmm1, xmm0, 16",
+                    "vmaxph xmm0, xmm0, xmm1",
+                    "vpextrw word ptr [{out}], xmm0, 0",
+                    "add {acc}, 128",
+                    "add {pidx}, 4",
+                    "add {out}, 2",
+                    "add {offs}, {stride}",
+                    "add {r}, {stride}",
+                    "dec {count}",
+                    "jnz 2b",
+                    hp = in(reg) hp,
+                    offs = inout(reg) offs => _,
+                    r = inout(reg) r16 => _,
+                    stride = in(reg) stride * 4,
+                    count = inout(reg) count => _,
+                    acc = inout(reg) acc => _,
+                    first = in(reg) first as u32,
+                    sb = in(reg) sb,
+                    pidx = inout(reg) pidx => _,
+                    out = inout(reg) out => _,
+                    a = out(reg) _,
+                    out("zmm0") _, out("zmm1") _, out("zmm2") _, out("zmm3") _,
+                    options(nostack),
+                );
+            }
+        }
+    )+};
+}
+
+fp16_group_kernels! {
+    fp16_rows1, fp16_rows1_last: "0";
+    fp16_rows2, fp16_rows2_last: "0" "4";
+    fp16_rows3, fp16_rows3_last: "0" "4" "8";
+    fp16_rows4, fp16_rows4_last: "0" "4" "8" "12";
+    fp16_rows5, fp16_rows5_last: "0" "4" "8" "12" "16";
+    fp16_rows6, fp16_rows6_last: "0" "4" "8" "12" "16" "20";
+    fp16_rows7, fp16_rows7_last: "0" "4" "8" "12" "16" "20" "24";
+    fp16_rows8, fp16_rows8_last: "0" "4" "8" "12" "16" "20" "24" "28";
+}
+
+/// The largest group the unrolled kernels handle.
+const FP16_MAX_GROUP: usize = 8;
+
+/// Runs the unrolled group kernel of `rows` rows (`1..=FP16_MAX_GROUP`); with `last = Some((sb, pidx, out))`
+/// the reducing variant.
 ///
 /// # Safety
-/// AVX-512F, AVX512-BW and AVX512-FP16 must be available; `hp.add(o + 64)` must be readable for every offset
-/// `o` in `offs`; `r16.len() == offs.len()`.
+/// As for the kernels.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn fp16_correlations(
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn fp16_group(
+    rows: usize,
     hp: *const u16,
-    offs: &[u32],
-    r16: &[u16],
-    rnorm: f64,
-) -> [core::arch::x86_64::__m512; 4] {
+    offs: *const u32,
+    r16: *const u32,
+    stride: usize,
+    count: usize,
+    acc: *mut Acc16,
+    first: bool,
+    last: Option<(*const u16, *const u32, *mut u16)>,
+) {
+    macro_rules! go {
+        ($k:ident, $kl:ident) => {
+            match last {
+                // SAFETY: forwarded from the caller.
+                None => unsafe { $k(hp, offs, r16, stride, count, acc, first) },
+                // SAFETY: forwarded from the caller.
+                Some((sb, pidx, out)) => unsafe {
+                    $kl(hp, offs, r16, stride, count, acc, first, sb, pidx, out)
+                },
+            }
+        };
+    }
+    match rows {
+        1 => go!(fp16_rows1, fp16_rows1_last),
+        2 => go!(fp16_rows2, fp16_rows2_last),
+        3 => go!(fp16_rows3, fp16_rows3_last),
+        4 => go!(fp16_rows4, fp16_rows4_last),
+        5 => go!(fp16_rows5, fp16_rows5_last),
+        6 => go!(fp16_rows6, fp16_rows6_last),
+        7 => go!(fp16_rows7, fp16_rows7_last),
+        8 => go!(fp16_rows8, fp16_rows8_last),
+        _ => unreachable!("group of {rows} rows"),
+    }
+}
+
+/// Writes `√src` into `dst` and returns the largest value written (0 for none).
+fn sqrt_max(src: &[f32], dst: &mut [f32]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if src.len().is_multiple_of(16) && is_x86_feature_detected!("avx512f") {
+        // SAFETY: AVX-512F was detected; both slices hold whole vectors.
+        return unsafe { sqrt_max_avx512(src, dst) };
+    }
+    let mut mx = 0f32;
+    for (d, &v) in dst.iter_mut().zip(src) {
+        *d = v.sqrt();
+        mx = mx.max(*d);
+    }
+    mx
+}
+
+/// Writes `√src`, rounded to half precision, into `dst` and returns the largest square root (in f32).
+fn sqrt_max_half(src: &[f32], dst: &mut [u16]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if src.len().is_multiple_of(16) && is_x86_feature_detected!("avx512f") {
+        // SAFETY: AVX-512F was detected; both slices hold whole vectors.
+        return unsafe { sqrt_max_half_avx512(src, dst) };
+    }
+    let _ = (src, dst);
+    unreachable!("the half-precision square roots are only used with AVX-512")
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn sqrt_max_half_avx512(src: &[f32], dst: &mut [u16]) -> f32 {
     use core::arch::x86_64::*;
-    debug_assert_eq!(offs.len(), r16.len());
-    let n = offs.len();
-    let mut buf = [0u16; 4 * BK];
-    // SAFETY: the caller guarantees the features and that every row read lies inside the block; offs and
-    // r16 hold n values, read in n/4 groups of four and n mod 4 single rows; buf holds 4·64 halves.
-    unsafe {
-        core::arch::asm!(
-            "vpxord zmm0, zmm0, zmm0",
-            "vpxord zmm1, zmm1, zmm1",
-            "vpxord zmm2, zmm2, zmm2",
-            "vpxord zmm3, zmm3, zmm3",
-            "vpxord zmm4, zmm4, zmm4",
-            "vpxord zmm5, zmm5, zmm5",
-            "vpxord zmm6, zmm6, zmm6",
-            "vpxord zmm7, zmm7, zmm7",
-            "test {nq}, {nq}",
-            "jz 3f",
-            "2:",
-            "mov {a:e}, dword ptr [{offs}]",
-            "mov {b:e}, dword ptr [{offs} + 4]",
-            "mov {c:e}, dword ptr [{offs} + 8]",
-            "mov {d:e}, dword ptr [{offs} + 12]",
-            "vpbroadcastw zmm8, word ptr [{r}]",
-            "vpbroadcastw zmm9, word ptr [{r} + 2]",
-            "vpbroadcastw zmm10, word ptr [{r} + 4]",
-            "vpbroadcastw zmm11, word ptr [{r} + 6]",
-            "vfmadd231ph zmm0, zmm8, zmmword ptr [{hp} + {a} * 2]",
-            "vfmadd231ph zmm1, zmm8, zmmword ptr [{hp} + {a} * 2 + 64]",
-            "vfmadd231ph zmm2, zmm9, zmmword ptr [{hp} + {b} * 2]",
-            "vfmadd231ph zmm3, zmm9, zmmword ptr [{hp} + {b} * 2 + 64]",
-            "vfmadd231ph zmm4, zmm10, zmmword ptr [{hp} + {c} * 2]",
-            "vfmadd231ph zmm5, zmm10, zmmword ptr [{hp} + {c} * 2 + 64]",
-            "vfmadd231ph zmm6, zmm11, zmmword ptr [{hp} + {d} * 2]",
-            "vfmadd231ph zmm7, zmm11, zmmword ptr [{hp} + {d} * 2 + 64]",
-            "add {offs}, 16",
-            "add {r}, 8",
-            "dec {nq}",
-            "jnz 2b",
-            "3:",
-            "test {nr}, {nr}",
-            "jz 5f",
-            "4:",
-            "mov {a:e}, dword ptr [{offs}]",
-            "vpbroadcastw zmm8, word ptr [{r}]",
-            "vfmadd231ph zmm0, zmm8, zmmword ptr [{hp} + {a} * 2]",
-            "vfmadd231ph zmm1, zmm8, zmmword ptr [{hp} + {a} * 2 + 64]",
-            "add {offs}, 4",
-            "add {r}, 2",
-            "dec {nr}",
-            "jnz 4b",
-            "5:",
-            "vmovdqu16 zmmword ptr [{buf}], zmm0",
-            "vmovdqu16 zmmword ptr [{buf} + 64], zmm1",
-            "vmovdqu16 zmmword ptr [{buf} + 128], zmm2",
-            "vmovdqu16 zmmword ptr [{buf} + 192], zmm3",
-            "vmovdqu16 zmmword ptr [{buf} + 256], zmm4",
-            "vmovdqu16 zmmword ptr [{buf} + 320], zmm5",
-            "vmovdqu16 zmmword ptr [{buf} + 384], zmm6",
-            "vmovdqu16 zmmword ptr [{buf} + 448], zmm7",
-            hp = in(reg) hp,
-            buf = in(reg) buf.as_mut_ptr(),
-            offs = inout(reg) offs.as_ptr() => _,
-            r = inout(reg) r16.as_ptr() => _,
-            nq = inout(reg) n / 4 => _,
-            nr = inout(reg) n % 4 => _,
-            a = out(reg) _,
-            b = out(reg) _,
-            c = out(reg) _,
-            d = out(reg) _,
-            out("zmm0") _, out("zmm1") _, out("zmm2") _, out("zmm3") _,
-            out("zmm4") _, out("zmm5") _, out("zmm6") _, out("zmm7") _,
-            out("zmm8") _, out("zmm9") _, out("zmm10") _, out("zmm11") _,
-            options(nostack),
-        );
+    let mut mx = _mm512_setzero_ps();
+    for (s16, d16) in src.chunks_exact(16).zip(dst.chunks_exact_mut(16)) {
+        // SAFETY: each chunk holds 16 values.
+        unsafe {
+            let v = _mm512_sqrt_ps(_mm512_loadu_ps(s16.as_ptr()));
+            let h = _mm512_cvtps_ph::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(v);
+            _mm256_storeu_si256(d16.as_mut_ptr() as *mut __m256i, h);
+            mx = _mm512_max_ps(mx, v);
+        }
     }
-    let rn = _mm512_set1_ps(rnorm.sqrt() as f32);
-    let lanes = |i: usize| {
-        // SAFETY: i + 16 <= 4·64.
-        unsafe { _mm512_cvtph_ps(_mm256_loadu_si256(buf.as_ptr().add(i) as *const __m256i)) }
-    };
-    let mut acc = [_mm512_setzero_ps(); 4];
-    for (v, a) in acc.iter_mut().enumerate() {
-        let sum = _mm512_add_ps(
-            _mm512_add_ps(lanes(16 * v), lanes(BK + 16 * v)),
-            _mm512_add_ps(lanes(2 * BK + 16 * v), lanes(3 * BK + 16 * v)),
-        );
-        *a = _mm512_mul_ps(sum, rn);
+    _mm512_reduce_max_ps(mx)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn sqrt_max_avx512(src: &[f32], dst: &mut [f32]) -> f32 {
+    use core::arch::x86_64::*;
+    let mut mx = _mm512_setzero_ps();
+    for (s16, d16) in src.chunks_exact(16).zip(dst.chunks_exact_mut(16)) {
+        // SAFETY: each chunk holds 16 floats.
+        unsafe {
+            let v = _mm512_sqrt_ps(_mm512_loadu_ps(s16.as_ptr()));
+            _mm512_storeu_ps(d16.as_mut_ptr(), v);
+            mx = _mm512_max_ps(mx, v);
+        }
     }
-    acc
+    _mm512_reduce_max_ps(mx)
 }
 
 /// Hints the processor to load the cache line of `v` into the L2 cache.
@@ -1702,46 +2009,55 @@ impl Pass<'_> {
     /// the result, is bitwise unchanged.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx2,fma")]
-    #[allow(clippy::needless_range_loop)]
     unsafe fn run_avx512_half<const FP16: bool>(
         &self,
         h: HalfInputs<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
+        fp: Fp16Buffers<'_>,
     ) {
-        use core::arch::x86_64::*;
-        let HalfInputs {
-            half,
-            r16,
-            rnorm,
-            invn,
-            sinvn,
-        } = h;
         const { assert!(BK == 64) };
         let bup = &mut bup[..self.active.len() * self.nb];
         let lb = &mut lb[..self.active.len()];
         lb.fill(0.0);
         let n = self.n;
-        let nact = self.active.len().max(1);
-        let lines = (self.bstride / 2).div_ceil(16);
-        let per_patch = lines.div_ceil(nact);
         // Every row read below lies inside its block (checked once per sweep).
-        assert!(half.len() >= self.nb * self.bstride);
-        assert!(!FP16 || r16.len() >= self.g * n);
-        assert!(sinvn.len() >= self.nb * self.g * BK);
-        // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see the doc comment).
-        let (rel, abs) = if FP16 {
-            fp16_margins(n)
-        } else {
-            (1.0 / 512.0, 1.0 / 262144.0)
-        };
+        assert!(h.half.len() >= self.nb * self.bstride);
         assert!(self.active.iter().all(|&p| {
             let p = p as usize;
             self.offs[p * n..(p + 1) * n]
                 .iter()
                 .all(|&o| o as usize + BK <= self.bstride)
         }));
+        if FP16 {
+            // SAFETY: the caller guarantees AVX512-FP16 (FP16 = true); the rows are checked above.
+            unsafe { self.bounds_fp16(&h, fp.acc16, fp.out16, fp.out32, bup, lb) };
+        } else {
+            // SAFETY: AVX-512F is enabled on this function; the rows are checked above.
+            unsafe { self.bounds_f16(&h, bup, lb) };
+        }
+        self.exact_candidates(&h, best, bup, lb);
+    }
+
+    /// Phase 1 with the f16 table read through f32 multiply-adds (AVX-512F without AVX512-FP16).
+    ///
+    /// # Safety
+    /// AVX-512F must be available; every row `offs + BK` of the active patches lies inside its block.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn bounds_f16(&self, h: &HalfInputs<'_>, bup: &mut [f32], lb: &mut [f32]) {
+        use core::arch::x86_64::*;
+        let HalfInputs {
+            half, rnorm, sinvn, ..
+        } = *h;
+        let n = self.n;
+        let nact = self.active.len().max(1);
+        let lines = (self.bstride / 2).div_ceil(16);
+        let per_patch = lines.div_ceil(nact);
+        assert!(sinvn.len() >= self.nb * self.g * BK);
+        // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see the doc comment of run_avx512_half).
+        let (rel, abs) = (1.0f32 / 512.0, 1.0f32 / 262144.0);
         for b in 0..self.nb {
             let hslice = &half[b * self.bstride..(b + 1) * self.bstride];
             let next = if b + 1 < self.nb {
@@ -1770,59 +2086,53 @@ impl Pass<'_> {
                 let offs = &self.offs[p * n..(p + 1) * n];
                 let r = &self.r[p * n..(p + 1) * n];
                 let hp = hslice.as_ptr();
-                // SAFETY: every offset + BK is within the block (asserted before the loop); BK == 64.
+                // SAFETY: every offset + BK is within the block (the caller's contract); BK == 64.
                 let row = |o: u32, v: usize| unsafe {
                     _mm512_cvtph_ps(_mm256_loadu_si256(
                         hp.add(o as usize + 16 * v) as *const __m256i
                     ))
                 };
-                let acc = if FP16 {
-                    // SAFETY: every offset + BK is within the block (asserted before the loop), and
-                    // r16 holds n values for patch p.
-                    unsafe { fp16_correlations(hp, offs, &r16[p * n..(p + 1) * n], rnorm[p]) }
-                } else {
-                    let (mut e0, mut e1, mut e2, mut e3) = (
-                        _mm512_setzero_ps(),
-                        _mm512_setzero_ps(),
-                        _mm512_setzero_ps(),
-                        _mm512_setzero_ps(),
-                    );
-                    let (mut d0, mut d1, mut d2, mut d3) = (e0, e1, e2, e3);
-                    for q in 0..n / 2 {
-                        let (o1, o2) = (offs[2 * q], offs[2 * q + 1]);
-                        let c1 = _mm512_set1_ps(r[2 * q]);
-                        let c2 = _mm512_set1_ps(r[2 * q + 1]);
-                        e0 = _mm512_fmadd_ps(row(o1, 0), c1, e0);
-                        e1 = _mm512_fmadd_ps(row(o1, 1), c1, e1);
-                        e2 = _mm512_fmadd_ps(row(o1, 2), c1, e2);
-                        e3 = _mm512_fmadd_ps(row(o1, 3), c1, e3);
-                        d0 = _mm512_fmadd_ps(row(o2, 0), c2, d0);
-                        d1 = _mm512_fmadd_ps(row(o2, 1), c2, d1);
-                        d2 = _mm512_fmadd_ps(row(o2, 2), c2, d2);
-                        d3 = _mm512_fmadd_ps(row(o2, 3), c2, d3);
-                    }
-                    if n % 2 == 1 {
-                        let o = offs[n - 1];
-                        let c = _mm512_set1_ps(r[n - 1]);
-                        e0 = _mm512_fmadd_ps(row(o, 0), c, e0);
-                        e1 = _mm512_fmadd_ps(row(o, 1), c, e1);
-                        e2 = _mm512_fmadd_ps(row(o, 2), c, e2);
-                        e3 = _mm512_fmadd_ps(row(o, 3), c, e3);
-                    }
-                    [
-                        _mm512_add_ps(e0, d0),
-                        _mm512_add_ps(e1, d1),
-                        _mm512_add_ps(e2, d2),
-                        _mm512_add_ps(e3, d3),
-                    ]
-                };
+                let (mut e0, mut e1, mut e2, mut e3) = (
+                    _mm512_setzero_ps(),
+                    _mm512_setzero_ps(),
+                    _mm512_setzero_ps(),
+                    _mm512_setzero_ps(),
+                );
+                let (mut d0, mut d1, mut d2, mut d3) = (e0, e1, e2, e3);
+                for q in 0..n / 2 {
+                    let (o1, o2) = (offs[2 * q], offs[2 * q + 1]);
+                    let c1 = _mm512_set1_ps(r[2 * q]);
+                    let c2 = _mm512_set1_ps(r[2 * q + 1]);
+                    e0 = _mm512_fmadd_ps(row(o1, 0), c1, e0);
+                    e1 = _mm512_fmadd_ps(row(o1, 1), c1, e1);
+                    e2 = _mm512_fmadd_ps(row(o1, 2), c1, e2);
+                    e3 = _mm512_fmadd_ps(row(o1, 3), c1, e3);
+                    d0 = _mm512_fmadd_ps(row(o2, 0), c2, d0);
+                    d1 = _mm512_fmadd_ps(row(o2, 1), c2, d1);
+                    d2 = _mm512_fmadd_ps(row(o2, 2), c2, d2);
+                    d3 = _mm512_fmadd_ps(row(o2, 3), c2, d3);
+                }
+                if n % 2 == 1 {
+                    let o = offs[n - 1];
+                    let c = _mm512_set1_ps(r[n - 1]);
+                    e0 = _mm512_fmadd_ps(row(o, 0), c, e0);
+                    e1 = _mm512_fmadd_ps(row(o, 1), c, e1);
+                    e2 = _mm512_fmadd_ps(row(o, 2), c, e2);
+                    e3 = _mm512_fmadd_ps(row(o, 3), c, e3);
+                }
+                let acc = [
+                    _mm512_add_ps(e0, d0),
+                    _mm512_add_ps(e1, d1),
+                    _mm512_add_ps(e2, d2),
+                    _mm512_add_ps(e3, d3),
+                ];
                 let inv_base = (b * self.g + p) * BK;
                 let rn = (rnorm[p].max(0.0).sqrt() as f32) * (1.0 + 1e-6);
                 let mut upv = _mm512_setzero_ps();
                 let mut lov = _mm512_setzero_ps();
-                for v in 0..BK / 16 {
-                    let aabs = _mm512_abs_ps(acc[v]);
-                    // SAFETY: inv_base + BK <= sinvn.len() (asserted before the loop).
+                for (v, &a) in acc.iter().enumerate() {
+                    let aabs = _mm512_abs_ps(a);
+                    // SAFETY: inv_base + BK <= sinvn.len() (asserted by the caller).
                     let sinv = unsafe { _mm512_loadu_ps(sinvn.as_ptr().add(inv_base + 16 * v)) };
                     // (|c̃| ± Δ)·√inv with Δ = ‖r‖(√q·rel + abs), √q·√inv ≤ 1 + 2⁻²⁰.
                     let marg = _mm512_fmadd_ps(
@@ -1841,8 +2151,148 @@ impl Pass<'_> {
                 lb[ai] = lb[ai].max(lo * lo * (1.0 - 1e-4));
             }
         }
-        // Phase 2: the exact f32 scores of the blocks that may hold an atom at least as good as the best
-        // lower bound, in block order (so ties go to the lowest atom index, as in the f32 kernel).
+    }
+
+    /// Phase 1 with AVX512-FP16 multiply-adds, blocked for the L1 cache: for each block of atoms, the rows of
+    /// a group of positions `j` (all patterns; [`fp16_group_size`]) are used by every active patch before
+    /// the next group, the patches' 64 partial sums are kept in half precision between groups
+    /// ([`fp16_group`]), and the next block is prefetched into L2 a group at a time. The last group reduces
+    /// each patch's sums to `a = max_l |ĉ_l|·s_l`, in half precision, with `s_l = √inv_l` rounded to half
+    /// precision (`sinv16`). With `x_l = |ĉ_l|·√inv_l`, the roundings give `x_l ≤ (a + 2⁻²⁵)(1 + 2.01u)` and
+    /// `max_l x_l ≥ (a − 2⁻²⁵)(1 − 2u)` (`u = 2⁻¹¹`; `√inv ≥ 2⁻¹⁴` by [`fp16_allowed`]), and the block's best
+    /// true normalised correlation lies within `‖r‖·(rel + abs·s_max)` of `max_l x_l` ([`fp16_margins`]). A
+    /// block with a value out of half-precision range (`s_max` near 65 504, or `a` infinite) gives no lower
+    /// bound and is always recomputed.
+    ///
+    /// # Safety
+    /// AVX512-FP16 and AVX512-BW must be available; every row `offs + BK` of the active patches lies inside
+    /// its block; `h.r16`, `h.offs_act` and `h.rn` hold the active patches' data ([`half_residuals`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn bounds_fp16(
+        &self,
+        h: &HalfInputs<'_>,
+        acc16: &mut [Acc16],
+        out16: &mut [u16],
+        out32: &mut [f32],
+        bup: &mut [f32],
+        lb: &mut [f32],
+    ) {
+        use core::arch::x86_64::*;
+        /// Patches per call of the group kernel (prefetches are issued between calls).
+        const CHUNK: usize = 16;
+        let n = self.n;
+        let na = self.active.len();
+        let patterns = self.bstride / (n * BK);
+        let group = fp16_group_size(n, patterns);
+        let (rel, abs) = fp16_margins(n, group);
+        let rel = rel * (1.0 + 1e-6);
+        let u = 2f32.powi(-11);
+        let tiny = 2f32.powi(-25);
+        let acc16 = &mut acc16[..na];
+        let out16 = &mut out16[..na.next_multiple_of(16)];
+        let out32 = &mut out32[..na.next_multiple_of(16)];
+        assert!(h.r16.len() >= na * n && h.offs_act.len() >= na * n && h.rn.len() >= na);
+        assert!(h.offs_act[..na * n]
+            .iter()
+            .all(|&o| o as usize + BK <= self.bstride));
+        assert!(h.smax.len() >= self.nb * self.g && h.sinv16.len() >= self.nb * self.g * BK);
+        assert!(self.active.iter().all(|&p| (p as usize) < self.g));
+        let nchunks = na.div_ceil(CHUNK).max(1);
+        for b in 0..self.nb {
+            // SAFETY: b < nb, and half and sinv16 hold nb blocks (asserted above and by the caller).
+            let (hp, sb) = unsafe {
+                (
+                    h.half.as_ptr().add(b * self.bstride),
+                    h.sinv16.as_ptr().add(b * self.g * BK),
+                )
+            };
+            let mut j0 = 0;
+            while j0 < n {
+                let rows = group.min(n - j0);
+                let last = j0 + rows == n;
+                // This group's rows of the next block, brought into L2 a few lines per chunk.
+                let (lo, hi) = (j0 * patterns * BK, (j0 + rows) * patterns * BK);
+                let nlines = (hi - lo).div_ceil(32);
+                let per = nlines.div_ceil(nchunks);
+                let mut line = 0;
+                for c0 in (0..na).step_by(CHUNK) {
+                    if b + 1 < self.nb {
+                        for _ in 0..per.min(nlines - line) {
+                            // SAFETY: the address lies inside block b + 1; prefetching never faults.
+                            unsafe {
+                                _mm_prefetch(
+                                    hp.add(self.bstride + lo + 32 * line) as *const i8,
+                                    _MM_HINT_T1,
+                                )
+                            };
+                            line += 1;
+                        }
+                    }
+                    // SAFETY: patches c0..c0 + count are active, their offsets and residuals lie at
+                    // c0·n + j0 + i·n (+ j < rows), each row they name lies inside block b (asserted above);
+                    // acc16, out16 and active hold na values, and each active patch's sinv16 lies in block b.
+                    unsafe {
+                        fp16_group(
+                            rows,
+                            hp,
+                            h.offs_act.as_ptr().add(c0 * n + j0),
+                            h.r16.as_ptr().add(c0 * n + j0),
+                            n,
+                            CHUNK.min(na - c0),
+                            acc16.as_mut_ptr().add(c0),
+                            j0 == 0,
+                            last.then(|| {
+                                (sb, self.active.as_ptr().add(c0), out16.as_mut_ptr().add(c0))
+                            }),
+                        )
+                    };
+                }
+                j0 += rows;
+            }
+            for (o, i) in out32.chunks_exact_mut(16).zip(out16.chunks_exact(16)) {
+                // SAFETY: both chunks hold 16 values.
+                unsafe {
+                    _mm512_storeu_ps(
+                        o.as_mut_ptr(),
+                        _mm512_cvtph_ps(_mm256_loadu_si256(i.as_ptr() as *const __m256i)),
+                    )
+                };
+            }
+            let smax = &h.smax[b * self.g..(b + 1) * self.g];
+            for (ai, &p) in self.active.iter().enumerate() {
+                let a = out32[ai];
+                let sm = smax[p as usize];
+                if !a.is_finite() || sm > 6.0e4 {
+                    bup[ai * self.nb + b] = f32::INFINITY;
+                    continue;
+                }
+                let marg = rel + abs * sm;
+                let rn = h.rn[ai];
+                let up = rn * (1.0 + 1e-6) * ((a + tiny) * (1.0 + 2.01 * u) + marg);
+                bup[ai * self.nb + b] = up * up * (1.0 + 1e-5);
+                let lo = rn * (1.0 - 1e-6) * ((a - tiny) * (1.0 - 2.0 * u) - marg);
+                if lo > 0.0 {
+                    lb[ai] = lb[ai].max(lo * lo * (1.0 - 1e-4));
+                }
+            }
+        }
+    }
+
+    /// Phase 2 of a half-precision sweep: the exact f32 scores of the blocks that may hold an atom at least as
+    /// good as the best lower bound, in block order (so ties go to the lowest atom index, as in the f32
+    /// kernel).
+    #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
+    fn exact_candidates(
+        &self,
+        h: &HalfInputs<'_>,
+        best: &mut [(f32, u32)],
+        bup: &[f32],
+        lb: &[f32],
+    ) {
+        let n = self.n;
+        let invn = h.invn;
         for (ai, &p) in self.active.iter().enumerate() {
             let p = p as usize;
             let offs = &self.offs[p * n..(p + 1) * n];
@@ -1985,7 +2435,7 @@ mod tests {
                 Rows::Table { half, fp16, .. } => {
                     assert!(!half.is_empty() || std::env::var_os("CODEDCAM_NO_HALF").is_some());
                     match mode {
-                        0 => half.clear(),
+                        0 => *half = LineBuf::default(),
                         1 => *fp16 = false,
                         _ => {}
                     }
@@ -2013,12 +2463,22 @@ mod tests {
     fn fp16_margins_cover_the_rounding() {
         let u = 2f64.powi(-11);
         for n in [9usize, 25, 49, 81, 121, 289] {
-            let (rel, abs) = fp16_margins(n);
-            let l = (n / 4 + n % 4) as f64;
-            assert!(rel as f64 >= l * u + 2.0 * u, "n = {n}: rel {rel}");
-            assert!(abs > 0.0);
+            for group in [1usize, 2, 5, 7, 8, n] {
+                let (rel, abs) = fp16_margins(n, group);
+                // The roundings a product of the first group goes through: its chain, then one addition
+                // per later group.
+                let g = group.min(n);
+                let l = (g + n.div_ceil(g) - 1) as f64;
+                assert!(
+                    rel as f64 >= l * u + 2.0 * u,
+                    "n = {n}, group {group}: rel {rel}"
+                );
+                assert!(abs > 0.0);
+            }
         }
-        assert!(fp16_margins(49).0 < fp16_margins(121).0);
+        assert!(fp16_margins(49, 7).0 < fp16_margins(121, 7).0);
+        assert!(fp16_margins(49, 7).0 < fp16_margins(49, 1).0);
+        assert!(fp16_margins(49, 7).0 < fp16_margins(49, 49).0);
     }
 
     fn available(isa: Isa) -> bool {
