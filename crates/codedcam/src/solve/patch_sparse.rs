@@ -916,8 +916,13 @@ impl<'a> Problem<'a> {
             let kk = s.sel[p * cap + i] as usize;
             let a = s.alpha[p * cap + i] as f32;
             let atom = self.atoms.row(kk);
-            for (e, &d) in est.iter_mut().zip(atom.iter()) {
-                *e += a * d;
+            match atom.as_slice() {
+                Some(x) => axpy(self.isa, a, x, est),
+                None => {
+                    for (e, &d) in est.iter_mut().zip(atom.iter()) {
+                        *e += a * d;
+                    }
+                }
             }
         }
         for ti in 0..t {
@@ -1096,9 +1101,29 @@ impl<'a> Problem<'a> {
             }
             first = false;
             // OMP update for every active patch.
+            // The selected columns are read from tables far larger than the caches: their rows are
+            // prefetched a few patches ahead.
             let mut still = std::mem::take(&mut s.active);
-            still.retain(|&p| self.omp_update(s, p as usize, blocks, bstride));
+            let mut ahead = std::mem::take(&mut s.ahead);
+            ahead.clear();
+            ahead.extend_from_slice(&still);
+            let mut i = 0;
+            still.retain(|&p| {
+                if let Some(&q) = ahead.get(i + 4) {
+                    let kk = s.best[q as usize].1;
+                    if kk != u32::MAX {
+                        let (b, lane) = (kk as usize / BK, kk as usize % BK);
+                        let q = q as usize;
+                        for &o in &s.offs[q * n..(q + 1) * n] {
+                            prefetch(&blocks[b * bstride + o as usize + lane]);
+                        }
+                    }
+                }
+                i += 1;
+                self.omp_update(s, p as usize, blocks, bstride)
+            });
             s.active = still;
+            s.ahead = ahead;
         }
         for p in 0..g {
             stats.atoms += s.nsel[p] as u64;
@@ -1254,6 +1279,8 @@ struct Scratch {
     /// Patches in the current group (the stride of `invn`).
     g: usize,
     active: Vec<u32>,
+    /// A copy of `active` while it is being updated.
+    ahead: Vec<u32>,
     est: Vec<f32>,
     direct: LineBuf<f32>,
 }
@@ -1313,6 +1340,7 @@ impl Scratch {
             },
             g,
             active: Vec::with_capacity(g),
+            ahead: Vec::with_capacity(g),
             est: vec![0.0; t * n],
             direct,
         }
@@ -1517,7 +1545,10 @@ impl<T: Copy + Default> LineBuf<T> {
     fn zeroed(len: usize) -> Self {
         const LINE: usize = 64;
         let size = std::mem::size_of::<T>().max(1);
-        assert!(LINE.is_multiple_of(size), "LineBuf values must divide a cache line");
+        assert!(
+            LINE.is_multiple_of(size),
+            "LineBuf values must divide a cache line"
+        );
         // Zero values come from the allocator's zeroed pages (untouched until first written), so the advice
         // below still applies to them.
         let buf: Vec<T> = vec![T::default(); len + LINE / size];
@@ -1901,6 +1932,28 @@ unsafe fn fp16_group(
     }
 }
 
+/// `y += a·x`, elementwise (a multiply, then an add: the same values with or without SIMD).
+fn axpy(isa: Isa, a: f32, x: &[f32], y: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if isa != Isa::Scalar {
+        // SAFETY: AVX2 and FMA are part of both SIMD kernels' detected features.
+        unsafe { axpy_avx2(a, x, y) };
+        return;
+    }
+    let _ = isa;
+    for (e, &d) in y.iter_mut().zip(x) {
+        *e += a * d;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn axpy_avx2(a: f32, x: &[f32], y: &mut [f32]) {
+    for (e, &d) in y.iter_mut().zip(x) {
+        *e += a * d;
+    }
+}
+
 /// Writes `√src` into `dst` and returns the largest value written (0 for none).
 fn sqrt_max(src: &[f32], dst: &mut [f32]) -> f32 {
     #[cfg(target_arch = "x86_64")]
@@ -2227,6 +2280,17 @@ impl Pass<'_> {
                                 )
                             };
                             line += 1;
+                        }
+                    }
+                    if j0 + rows < n && j0 + rows + group >= n {
+                        // The next group is the last: bring these patches' √inv towards the cache.
+                        for &p in &self.active[c0..(c0 + CHUNK).min(na)] {
+                            // SAFETY: p < g, so the address lies inside block b of sinv16.
+                            unsafe {
+                                let a = sb.add(p as usize * BK) as *const i8;
+                                _mm_prefetch(a, _MM_HINT_T1);
+                                _mm_prefetch(a.add(64), _MM_HINT_T1);
+                            }
                         }
                     }
                     // SAFETY: patches c0..c0 + count are active, their offsets and residuals lie at
