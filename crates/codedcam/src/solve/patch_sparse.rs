@@ -2357,14 +2357,40 @@ impl Pass<'_> {
     ) {
         let n = self.n;
         let invn = h.invn;
-        for (ai, &p) in self.active.iter().enumerate() {
-            let p = p as usize;
+        let (na, nb) = (self.active.len(), self.nb);
+        // The candidates (active patch, block) in order; the rows of the one after the current are
+        // prefetched (they lie in tables far larger than the caches).
+        let after = |(mut ai, mut b): (usize, usize)| -> Option<(usize, usize)> {
+            while ai < na {
+                while b < nb {
+                    if bup[ai * nb + b] > lb[ai] {
+                        return Some((ai, b));
+                    }
+                    b += 1;
+                }
+                ai += 1;
+                b = 0;
+            }
+            None
+        };
+        let mut cur = after((0, 0));
+        let mut next = cur.and_then(|(ai, b)| after((ai, b + 1)));
+        while let Some((ai, b)) = cur {
+            if let Some((ai2, b2)) = next {
+                let q = self.active[ai2] as usize;
+                let base = b2 * self.bstride;
+                for &o in &self.offs[q * n..(q + 1) * n] {
+                    for l in (0..BK).step_by(16) {
+                        prefetch(&self.blocks[base + o as usize + l]);
+                    }
+                }
+            }
+            cur = next;
+            next = cur.and_then(|(ai, b)| after((ai, b + 1)));
+            let p = self.active[ai] as usize;
             let offs = &self.offs[p * n..(p + 1) * n];
             let r = &self.r[p * n..(p + 1) * n];
-            for b in 0..self.nb {
-                if bup[ai * self.nb + b] <= lb[ai] {
-                    continue;
-                }
+            {
                 let slice = &self.blocks[b * self.bstride..(b + 1) * self.bstride];
                 let inv_base = (b * self.g + p) * BK;
                 let mut acc = [0f32; BK];
