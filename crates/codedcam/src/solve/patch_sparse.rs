@@ -769,7 +769,8 @@ impl<'a> Problem<'a> {
         // Bands of patch rows solved in lock-step (more patches share each block of the table).
         let band = BAND_PATCHES.div_ceil(ncols).clamp(1, MAX_BAND_ROWS);
         let bands: Vec<&[usize]> = rows.chunks(band).collect();
-        let chunk = (2 * rayon::current_num_threads()).max(1);
+        // Bands per parallel step: enough that a thread seldom waits for the slowest band of a step.
+        let chunk = (8 * rayon::current_num_threads()).max(1);
         let mut stats = Stats::default();
         let row_len = t * m * w;
         // Scratch and strips are reused from band to band: allocating them anew each time costs page faults
