@@ -1363,6 +1363,99 @@ struct Pass<'s> {
     active: &'s [u32],
 }
 
+/// The exact f32 correlations of one patch with the 64 atoms of a block (row `j` at `slice[offs[j]..]`,
+/// residual `r`), and with `NORMS` the squared column norms, each summed in two chains (even and odd rows,
+/// then added), as every kernel and the exact recomputation of the half-precision sweeps sum them; `FMA`
+/// fuses the multiply-adds (the SIMD kernels) or not (the portable one).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn block_correlations<const FMA: bool, const NORMS: bool>(
+    slice: &[f32],
+    offs: &[u32],
+    r: &[f32],
+) -> ([f32; BK], [f32; BK]) {
+    let n = offs.len();
+    let mut acc = [0f32; BK];
+    let mut nrm = [0f32; BK];
+    let mut acc2 = [0f32; BK];
+    let mut nrm2 = [0f32; BK];
+    for q in 0..n / 2 {
+        let o1 = offs[2 * q] as usize;
+        let o2 = offs[2 * q + 1] as usize;
+        let c1 = r[2 * q];
+        let c2 = r[2 * q + 1];
+        let row1: &[f32; BK] = slice[o1..o1 + BK].try_into().expect("block row");
+        let row2: &[f32; BK] = slice[o2..o2 + BK].try_into().expect("block row");
+        for l in 0..BK {
+            let x = row1[l];
+            let z = row2[l];
+            if FMA {
+                acc[l] = x.mul_add(c1, acc[l]);
+                acc2[l] = z.mul_add(c2, acc2[l]);
+                if NORMS {
+                    nrm[l] = x.mul_add(x, nrm[l]);
+                    nrm2[l] = z.mul_add(z, nrm2[l]);
+                }
+            } else {
+                acc[l] += x * c1;
+                acc2[l] += z * c2;
+                if NORMS {
+                    nrm[l] += x * x;
+                    nrm2[l] += z * z;
+                }
+            }
+        }
+    }
+    if n % 2 == 1 {
+        let o = offs[n - 1] as usize;
+        let c = r[n - 1];
+        let row: &[f32; BK] = slice[o..o + BK].try_into().expect("block row");
+        for l in 0..BK {
+            let x = row[l];
+            if FMA {
+                acc[l] = x.mul_add(c, acc[l]);
+                if NORMS {
+                    nrm[l] = x.mul_add(x, nrm[l]);
+                }
+            } else {
+                acc[l] += x * c;
+                if NORMS {
+                    nrm[l] += x * x;
+                }
+            }
+        }
+    }
+    for l in 0..BK {
+        acc[l] += acc2[l];
+        nrm[l] += nrm2[l];
+    }
+    (acc, nrm)
+}
+
+/// Updates a patch's best `(score, atom)` with block `b`'s correlations `a` (scores `a²·inv`): an atom
+/// replaces it only when strictly better and not yet selected (`sel`), so ties go to the lowest index.
+#[inline(always)]
+fn update_best(a: &[f32; BK], inv: &[f32; BK], b: usize, sel: &[u32], best: &mut (f32, u32)) {
+    let mut score = [0f32; BK];
+    for l in 0..BK {
+        score[l] = a[l] * a[l] * inv[l];
+    }
+    let (mut bs, mut bi) = *best;
+    let beats = score.iter().fold(0u32, |c, &v| c + (v > bs) as u32);
+    if beats > 0 {
+        for (l, &v) in score.iter().enumerate() {
+            if v > bs {
+                let kk = (b * BK + l) as u32;
+                if !sel.contains(&kk) {
+                    bs = v;
+                    bi = kk;
+                }
+            }
+        }
+        *best = (bs, bi);
+    }
+}
+
 macro_rules! pass_body {
     ($self:ident, $best:ident, $invn:ident, $fma:expr, $first:expr) => {{
         let n = $self.n;
@@ -1397,87 +1490,22 @@ macro_rules! pass_body {
                 }
                 let offs = &$self.offs[p * n..(p + 1) * n];
                 let r = &$self.r[p * n..(p + 1) * n];
-                let mut acc = [0f32; BK];
-                let mut nrm = [0f32; BK];
-                let mut acc2 = [0f32; BK];
-                let mut nrm2 = [0f32; BK];
-                let pairs = n / 2;
-                for q in 0..pairs {
-                    let o1 = offs[2 * q] as usize;
-                    let o2 = offs[2 * q + 1] as usize;
-                    let c1 = r[2 * q];
-                    let c2 = r[2 * q + 1];
-                    let row1: &[f32; BK] = slice[o1..o1 + BK].try_into().expect("block row");
-                    let row2: &[f32; BK] = slice[o2..o2 + BK].try_into().expect("block row");
-                    for l in 0..BK {
-                        let x = row1[l];
-                        let z = row2[l];
-                        if $fma {
-                            acc[l] = x.mul_add(c1, acc[l]);
-                            acc2[l] = z.mul_add(c2, acc2[l]);
-                            if $first {
-                                nrm[l] = x.mul_add(x, nrm[l]);
-                                nrm2[l] = z.mul_add(z, nrm2[l]);
-                            }
-                        } else {
-                            acc[l] += x * c1;
-                            acc2[l] += z * c2;
-                            if $first {
-                                nrm[l] += x * x;
-                                nrm2[l] += z * z;
-                            }
-                        }
-                    }
-                }
-                if n % 2 == 1 {
-                    let o = offs[n - 1] as usize;
-                    let c = r[n - 1];
-                    let row: &[f32; BK] = slice[o..o + BK].try_into().expect("block row");
-                    for l in 0..BK {
-                        let x = row[l];
-                        if $fma {
-                            acc[l] = x.mul_add(c, acc[l]);
-                            if $first {
-                                nrm[l] = x.mul_add(x, nrm[l]);
-                            }
-                        } else {
-                            acc[l] += x * c;
-                            if $first {
-                                nrm[l] += x * x;
-                            }
-                        }
-                    }
-                }
+                let (a, q) = block_correlations::<{ $fma }, { $first }>(slice, offs, r);
                 let inv: &mut [f32; BK] = (&mut $invn
                     [(b * $self.g + p) * BK..(b * $self.g + p + 1) * BK])
                     .try_into()
                     .expect("norm block");
                 if $first {
                     for l in 0..BK {
-                        let q = nrm[l] + nrm2[l];
-                        inv[l] = if q > MIN_COLUMN_NORM_SQ { 1.0 / q } else { 0.0 };
+                        inv[l] = if q[l] > MIN_COLUMN_NORM_SQ {
+                            1.0 / q[l]
+                        } else {
+                            0.0
+                        };
                     }
                 }
-                let mut score = [0f32; BK];
-                for l in 0..BK {
-                    let a = acc[l] + acc2[l];
-                    score[l] = a * a * inv[l];
-                }
-                let (mut bs, mut bi) = $best[p];
-                let beats = score.iter().fold(0u32, |a, &v| a + (v > bs) as u32);
-                if beats > 0 {
-                    let sel = &$self.sel[p * $self.cap..p * $self.cap + $self.nsel[p] as usize];
-                    for l in 0..BK {
-                        if score[l] > bs {
-                            let kk = (b * BK + l) as u32;
-                            if !sel.contains(&kk) {
-                                bs = score[l];
-                                bi = kk;
-                            }
-                        }
-                    }
-                    $best[p] = (bs, bi);
-                }
+                let sel = &$self.sel[p * $self.cap..p * $self.cap + $self.nsel[p] as usize];
+                update_best(&a, inv, b, sel, &mut $best[p]);
             }
         }
     }};
@@ -2391,56 +2419,14 @@ impl Pass<'_> {
             let p = self.active[ai] as usize;
             let offs = &self.offs[p * n..(p + 1) * n];
             let r = &self.r[p * n..(p + 1) * n];
-            {
-                let slice = &self.blocks[b * self.bstride..(b + 1) * self.bstride];
-                let inv_base = (b * self.g + p) * BK;
-                let mut acc = [0f32; BK];
-                let mut acc2 = [0f32; BK];
-                let pairs = n / 2;
-                for q in 0..pairs {
-                    let o1 = offs[2 * q] as usize;
-                    let o2 = offs[2 * q + 1] as usize;
-                    let c1 = r[2 * q];
-                    let c2 = r[2 * q + 1];
-                    let row1: &[f32; BK] = slice[o1..o1 + BK].try_into().expect("block row");
-                    let row2: &[f32; BK] = slice[o2..o2 + BK].try_into().expect("block row");
-                    for l in 0..BK {
-                        acc[l] = row1[l].mul_add(c1, acc[l]);
-                        acc2[l] = row2[l].mul_add(c2, acc2[l]);
-                    }
-                }
-                if n % 2 == 1 {
-                    let o = offs[n - 1] as usize;
-                    let c = r[n - 1];
-                    let row: &[f32; BK] = slice[o..o + BK].try_into().expect("block row");
-                    for l in 0..BK {
-                        acc[l] = row[l].mul_add(c, acc[l]);
-                    }
-                }
-                let inv: &[f32; BK] = invn[inv_base..inv_base + BK]
-                    .try_into()
-                    .expect("norm block");
-                let mut score = [0f32; BK];
-                for l in 0..BK {
-                    let a = acc[l] + acc2[l];
-                    score[l] = a * a * inv[l];
-                }
-                let (mut bs, mut bi) = best[p];
-                let beats = score.iter().fold(0u32, |a, &v| a + (v > bs) as u32);
-                if beats > 0 {
-                    let sel = &self.sel[p * self.cap..p * self.cap + self.nsel[p] as usize];
-                    for l in 0..BK {
-                        if score[l] > bs {
-                            let kk = (b * BK + l) as u32;
-                            if !sel.contains(&kk) {
-                                bs = score[l];
-                                bi = kk;
-                            }
-                        }
-                    }
-                    best[p] = (bs, bi);
-                }
-            }
+            let slice = &self.blocks[b * self.bstride..(b + 1) * self.bstride];
+            let inv_base = (b * self.g + p) * BK;
+            let (a, _) = block_correlations::<true, false>(slice, offs, r);
+            let inv: &[f32; BK] = invn[inv_base..inv_base + BK]
+                .try_into()
+                .expect("norm block");
+            let sel = &self.sel[p * self.cap..p * self.cap + self.nsel[p] as usize];
+            update_best(&a, inv, b, sel, &mut best[p]);
         }
     }
 
