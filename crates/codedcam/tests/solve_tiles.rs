@@ -8,31 +8,18 @@ use codedcam::solve::{PatchSparseParams, SensingPath};
 use ndarray::{s, Array2, Array3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 
 fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
 
-/// Each pixel open on `[s, s+l)`, `s` uniform in `0..=t-l`.
+/// The single-bump masks and Gaussian dictionaries of the library's benchmark helpers.
 fn bump_mask(t: usize, h: usize, w: usize, l: usize, seed: u64) -> Array3<f32> {
-    let mut r = rng(seed);
-    let mut m = Array3::zeros((t, h, w));
-    for y in 0..h {
-        for x in 0..w {
-            let st = r.random_range(0..=t - l);
-            for ti in st..st + l {
-                m[[ti, y, x]] = 1.0;
-            }
-        }
-    }
-    m
+    codedcam::solve::bench::random_bump_mask(t, h, w, l, seed)
 }
 
 fn gaussian_dict(k: usize, t: usize, m: usize, seed: u64) -> Dictionary {
-    let mut r = rng(seed);
-    let a = Array2::from_shape_simple_fn((k, t * m * m), || r.sample::<f32, _>(StandardNormal));
-    Dictionary::normalized(a, t, m).unwrap()
+    codedcam::solve::bench::random_dictionary(k, t, m, seed).unwrap()
 }
 
 fn coded_of(mask: &Array3<f32>, seed: u64) -> Array2<f32> {
