@@ -1248,7 +1248,8 @@ struct Scratch {
     /// Per active patch, its 64 half-precision partial correlations with the block in use (the AVX512-FP16
     /// sweep).
     acc16: Vec<Acc16>,
-    /// Per (active patch, block): an upper bound on the block's best score (half-precision sweeps).
+    /// Per (block, active patch), `[block][active]`: an upper bound on the block's best score
+    /// (half-precision sweeps).
     bup: Vec<f32>,
     /// Per active patch: a lower bound on the best score of the sweep.
     lb: Vec<f32>,
@@ -2229,7 +2230,7 @@ impl Pass<'_> {
                 }
                 let up = _mm512_reduce_max_ps(upv);
                 let lo = _mm512_reduce_max_ps(lov);
-                bup[ai * self.nb + b] = up * up * (1.0 + 1e-5);
+                bup[b * nact + ai] = up * up * (1.0 + 1e-5);
                 lb[ai] = lb[ai].max(lo * lo * (1.0 - 1e-4));
             }
         }
@@ -2353,17 +2354,55 @@ impl Pass<'_> {
                 };
             }
             let smax = &h.smax[b * self.g..(b + 1) * self.g];
-            for (ai, &p) in self.active.iter().enumerate() {
+            let bup = &mut bup[b * na..(b + 1) * na];
+            // Sixteen patches at a time (the same bounds as the scalar loop below, which takes the rest;
+            // either rounding of the margin is covered by the slack factors).
+            let full = na / 16 * 16;
+            let v = _mm512_set1_ps;
+            for a0 in (0..full).step_by(16) {
+                // SAFETY: a0 + 16 <= na, and out32, rn, active, lb and bup hold na values; every active
+                // patch p < g indexes smax (asserted above).
+                unsafe {
+                    let a = _mm512_loadu_ps(out32.as_ptr().add(a0));
+                    let idx = _mm512_loadu_si512(self.active.as_ptr().add(a0) as *const _);
+                    let sm = _mm512_i32gather_ps::<4>(idx, smax.as_ptr());
+                    let ok = _mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, v(f32::MAX))
+                        & _mm512_cmp_ps_mask::<_CMP_LE_OQ>(sm, v(6.0e4));
+                    let marg = _mm512_fmadd_ps(v(abs), sm, v(rel));
+                    let rn = _mm512_loadu_ps(h.rn.as_ptr().add(a0));
+                    let up = _mm512_mul_ps(
+                        _mm512_mul_ps(rn, v(1.0 + 1e-6)),
+                        _mm512_fmadd_ps(_mm512_add_ps(a, v(tiny)), v(1.0 + 2.01 * u), marg),
+                    );
+                    let up2 = _mm512_mul_ps(_mm512_mul_ps(up, up), v(1.0 + 1e-5));
+                    _mm512_storeu_ps(
+                        bup.as_mut_ptr().add(a0),
+                        _mm512_mask_blend_ps(ok, v(f32::INFINITY), up2),
+                    );
+                    let lo = _mm512_mul_ps(
+                        _mm512_mul_ps(rn, v(1.0 - 1e-6)),
+                        _mm512_fmsub_ps(_mm512_sub_ps(a, v(tiny)), v(1.0 - 2.0 * u), marg),
+                    );
+                    let pos = ok & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(lo, _mm512_setzero_ps());
+                    let lo2 = _mm512_mul_ps(_mm512_mul_ps(lo, lo), v(1.0 - 1e-4));
+                    let old = _mm512_loadu_ps(lb.as_ptr().add(a0));
+                    _mm512_storeu_ps(
+                        lb.as_mut_ptr().add(a0),
+                        _mm512_mask_max_ps(old, pos, old, lo2),
+                    );
+                }
+            }
+            for (ai, &p) in self.active.iter().enumerate().skip(full) {
                 let a = out32[ai];
                 let sm = smax[p as usize];
                 if !a.is_finite() || sm > 6.0e4 {
-                    bup[ai * self.nb + b] = f32::INFINITY;
+                    bup[ai] = f32::INFINITY;
                     continue;
                 }
                 let marg = rel + abs * sm;
                 let rn = h.rn[ai];
                 let up = rn * (1.0 + 1e-6) * ((a + tiny) * (1.0 + 2.01 * u) + marg);
-                bup[ai * self.nb + b] = up * up * (1.0 + 1e-5);
+                bup[ai] = up * up * (1.0 + 1e-5);
                 let lo = rn * (1.0 - 1e-6) * ((a - tiny) * (1.0 - 2.0 * u) - marg);
                 if lo > 0.0 {
                     lb[ai] = lb[ai].max(lo * lo * (1.0 - 1e-4));
@@ -2392,7 +2431,7 @@ impl Pass<'_> {
         let after = |(mut ai, mut b): (usize, usize)| -> Option<(usize, usize)> {
             while ai < na {
                 while b < nb {
-                    if bup[ai * nb + b] > lb[ai] {
+                    if bup[b * na + ai] > lb[ai] {
                         return Some((ai, b));
                     }
                     b += 1;
