@@ -1052,6 +1052,7 @@ impl<'a> Problem<'a> {
                             &mut s.bup,
                             &mut s.lb,
                             Fp16Buffers {
+                                cands: &mut s.cands,
                                 acc16: &mut s.acc16,
                                 out16: &mut s.out16,
                                 out32: &mut s.out32,
@@ -1077,6 +1078,7 @@ impl<'a> Problem<'a> {
                             &mut s.bup,
                             &mut s.lb,
                             Fp16Buffers {
+                                cands: &mut s.cands,
                                 acc16: &mut [],
                                 out16: &mut [],
                                 out32: &mut [],
@@ -1283,6 +1285,8 @@ struct Scratch {
     active: Vec<u32>,
     /// A copy of `active` while it is being updated.
     ahead: Vec<u32>,
+    /// The blocks to recompute exactly in a half-precision sweep.
+    cands: Vec<(u32, u32)>,
     est: Vec<f32>,
     direct: LineBuf<f32>,
 }
@@ -1343,6 +1347,7 @@ impl Scratch {
             g,
             active: Vec::with_capacity(g),
             ahead: Vec::with_capacity(g),
+            cands: Vec::new(),
             est: vec![0.0; t * n],
             direct,
         }
@@ -1644,6 +1649,8 @@ struct HalfInputs<'a> {
 
 /// The per-thread buffers of the AVX512-FP16 sweep.
 struct Fp16Buffers<'a> {
+    /// The (block, active patch) pairs to recompute exactly (every half-precision sweep).
+    cands: &'a mut Vec<(u32, u32)>,
     acc16: &'a mut [Acc16],
     out16: &'a mut [u16],
     out32: &'a mut [f32],
@@ -2120,7 +2127,7 @@ impl Pass<'_> {
             // SAFETY: AVX-512F is enabled on this function; the rows are checked above.
             unsafe { self.bounds_f16(&h, bup, lb) };
         }
-        self.exact_candidates(&h, best, bup, lb);
+        self.exact_candidates(&h, best, bup, lb, fp.cands);
     }
 
     /// Phase 1 with the f16 table read through f32 multiply-adds (AVX-512F without AVX512-FP16).
@@ -2422,39 +2429,37 @@ impl Pass<'_> {
         best: &mut [(f32, u32)],
         bup: &[f32],
         lb: &[f32],
+        cands: &mut Vec<(u32, u32)>,
     ) {
         let n = self.n;
         let invn = h.invn;
         let (na, nb) = (self.active.len(), self.nb);
-        // The candidates (active patch, block) in order; the rows of the one after the current are
-        // prefetched (they lie in tables far larger than the caches).
-        let after = |(mut ai, mut b): (usize, usize)| -> Option<(usize, usize)> {
-            while ai < na {
-                while b < nb {
-                    if bup[b * na + ai] > lb[ai] {
-                        return Some((ai, b));
-                    }
-                    b += 1;
+        // The candidates (block, active patch), block by block: each patch still sees its blocks in
+        // increasing order, as the f32 kernel does. The rows of the one after the current are prefetched
+        // (they lie in tables far larger than the caches).
+        cands.clear();
+        for b in 0..nb {
+            for (ai, (&u, &l)) in bup[b * na..(b + 1) * na].iter().zip(lb).enumerate() {
+                if u > l {
+                    cands.push((b as u32, ai as u32));
                 }
-                ai += 1;
-                b = 0;
             }
-            None
-        };
-        let mut cur = after((0, 0));
-        let mut next = cur.and_then(|(ai, b)| after((ai, b + 1)));
-        while let Some((ai, b)) = cur {
-            if let Some((ai2, b2)) = next {
-                let q = self.active[ai2] as usize;
-                let base = b2 * self.bstride;
+        }
+        for (i, &(b, ai)) in cands.iter().enumerate() {
+            let (b, ai) = (b as usize, ai as usize);
+            if let Some(&(b2, ai2)) = cands.get(i + 1) {
+                let q = self.active[ai2 as usize] as usize;
+                let base = b2 as usize * self.bstride;
                 for &o in &self.offs[q * n..(q + 1) * n] {
                     for l in (0..BK).step_by(16) {
                         prefetch(&self.blocks[base + o as usize + l]);
                     }
                 }
+                let inv_base = (b2 as usize * self.g + q) * BK;
+                for l in (0..BK).step_by(16) {
+                    prefetch(&invn[inv_base + l]);
+                }
             }
-            cur = next;
-            next = cur.and_then(|(ai, b)| after((ai, b + 1)));
             let p = self.active[ai] as usize;
             let offs = &self.offs[p * n..(p + 1) * n];
             let r = &self.r[p * n..(p + 1) * n];
