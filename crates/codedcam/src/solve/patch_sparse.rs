@@ -913,9 +913,18 @@ impl<'a> Problem<'a> {
         let cap = self.sparsity;
         let est = &mut s.est;
         est.iter_mut().for_each(|v| *v = 0.0);
-        for i in 0..s.nsel[p] as usize {
+        let nsel = s.nsel[p] as usize;
+        for i in 0..nsel {
             let kk = s.sel[p * cap + i] as usize;
             let a = s.alpha[p * cap + i] as f32;
+            // The next atom (a few KiB of a dictionary larger than the caches) is brought in meanwhile.
+            if i + 1 < nsel {
+                if let Some(x) = self.atoms.row(s.sel[p * cap + i + 1] as usize).as_slice() {
+                    for v in x.iter().step_by(16) {
+                        prefetch(v);
+                    }
+                }
+            }
             let atom = self.atoms.row(kk);
             match atom.as_slice() {
                 Some(x) => axpy(self.isa, a, x, est),
