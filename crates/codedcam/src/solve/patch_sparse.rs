@@ -671,21 +671,24 @@ impl<'a> Problem<'a> {
                 .par_chunks_mut(n * np * BK)
                 .enumerate()
                 .for_each(|(b, blk)| {
-                    for lane in 0..BK {
-                        let kk = b * BK + lane;
-                        if kk >= k {
-                            break;
+                    // The block's atoms regrouped as [t·n + j][lane], so that each row of the table is a
+                    // sum of contiguous vectors (per lane in the order of t, as a scalar loop would add).
+                    let mut dtb = vec![0f32; t * n * BK];
+                    for lane in 0..BK.min(k.saturating_sub(b * BK)) {
+                        for (i, &v) in atoms_std.row(b * BK + lane).iter().enumerate() {
+                            dtb[i * BK + lane] = v;
                         }
-                        let atom = atoms_std.row(kk);
-                        for (pi, pat) in patterns.iter().enumerate() {
-                            for j in 0..n {
-                                let mut s = 0f32;
-                                for (ti, &sv) in pat.iter().enumerate() {
-                                    if sv != 0.0 {
-                                        s += sv * atom[ti * n + j];
+                    }
+                    for (pi, pat) in patterns.iter().enumerate() {
+                        for j in 0..n {
+                            let row = &mut blk[(j * np + pi) * BK..(j * np + pi + 1) * BK];
+                            for (ti, &sv) in pat.iter().enumerate() {
+                                if sv != 0.0 {
+                                    let src = &dtb[(ti * n + j) * BK..(ti * n + j + 1) * BK];
+                                    for (d, &x) in row.iter_mut().zip(src) {
+                                        *d += sv * x;
                                     }
                                 }
-                                blk[(j * np + pi) * BK + lane] = s;
                             }
                         }
                     }
