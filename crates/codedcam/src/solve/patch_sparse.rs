@@ -1780,6 +1780,29 @@ unsafe fn half_residuals(
 /// `r16[j]`), unrolled, then added to the partial sums (`vaddph`) unless `first`. The `_last` kernels, for the
 /// last group, instead reduce the sums to `max_l |ĉ_l|·s_l` (`s = sinv16` of the patch, `sb + 128·pidx[i]`
 /// bytes) and store that one half per patch into `out`.
+/// The assembly shared by the group kernels: one patch's chain of multiply-adds over the rows at byte
+/// offsets `$d` of its offsets and residuals into `zmm0:zmm1`, plus its partial sums unless `first` (one
+/// template string).
+macro_rules! fp16_group_sum {
+    ($($d:literal)+) => {
+        concat!(
+            "vpxord zmm0, zmm0, zmm0\n",
+            "vpxord zmm1, zmm1, zmm1\n",
+            $(
+                "mov {a:e}, dword ptr [{offs} + ", $d, "]\n",
+                "vpbroadcastd zmm2, dword ptr [{r} + ", $d, "]\n",
+                "vfmadd231ph zmm0, zmm2, zmmword ptr [{hp} + {a} * 2]\n",
+                "vfmadd231ph zmm1, zmm2, zmmword ptr [{hp} + {a} * 2 + 64]\n",
+            )+
+            "test {first:e}, {first:e}\n",
+            "jnz 4f\n",
+            "vaddph zmm0, zmm0, zmmword ptr [{acc}]\n",
+            "vaddph zmm1, zmm1, zmmword ptr [{acc} + 64]\n",
+            "4:",
+        )
+    };
+}
+
 macro_rules! fp16_group_kernels {
     ($($name:ident, $last:ident: $($d:literal)+;)+) => {$(
         /// # Safety
@@ -1805,19 +1828,7 @@ macro_rules! fp16_group_kernels {
             unsafe {
                 core::arch::asm!(
                     "2:",
-                    "vpxord zmm0, zmm0, zmm0",
-                    "vpxord zmm1, zmm1, zmm1",
-                    $(
-                        concat!("mov {a:e}, dword ptr [{offs} + ", $d, "]"),
-                        concat!("vpbroadcastd zmm2, dword ptr [{r} + ", $d, "]"),
-                        "vfmadd231ph zmm0, zmm2, zmmword ptr [{hp} + {a} * 2]",
-                        "vfmadd231ph zmm1, zmm2, zmmword ptr [{hp} + {a} * 2 + 64]",
-                    )+
-                    "test {first:e}, {first:e}",
-                    "jnz 4f",
-                    "vaddph zmm0, zmm0, zmmword ptr [{acc}]",
-                    "vaddph zmm1, zmm1, zmmword ptr [{acc} + 64]",
-                    "4:",
+                    fp16_group_sum!($($d)+),
                     "vmovdqa64 zmmword ptr [{acc}], zmm0",
                     "vmovdqa64 zmmword ptr [{acc} + 64], zmm1",
                     "add {acc}, 128",
@@ -1866,19 +1877,7 @@ macro_rules! fp16_group_kernels {
                     "mov {a:e}, 0x7fff7fff",
                     "vpbroadcastd zmm3, {a:e}",
                     "2:",
-                    "vpxord zmm0, zmm0, zmm0",
-                    "vpxord zmm1, zmm1, zmm1",
-                    $(
-                        concat!("mov {a:e}, dword ptr [{offs} + ", $d, "]"),
-                        concat!("vpbroadcastd zmm2, dword ptr [{r} + ", $d, "]"),
-                        "vfmadd231ph zmm0, zmm2, zmmword ptr [{hp} + {a} * 2]",
-                        "vfmadd231ph zmm1, zmm2, zmmword ptr [{hp} + {a} * 2 + 64]",
-                    )+
-                    "test {first:e}, {first:e}",
-                    "jnz 4f",
-                    "vaddph zmm0, zmm0, zmmword ptr [{acc}]",
-                    "vaddph zmm1, zmm1, zmmword ptr [{acc} + 64]",
-                    "4:",
+                    fp16_group_sum!($($d)+),
                     "mov {a:e}, dword ptr [{pidx}]",
                     "shl {a}, 7",
                     "vpandd zmm0, zmm0, zmm3",
