@@ -1099,20 +1099,14 @@ impl<'a> Problem<'a> {
                     };
                 }
             } else {
-                pass.run(self.isa, first, &mut s.best, &mut s.invn);
-                if first && !s.smax.is_empty() {
-                    for b in 0..self.nb {
-                        for &p in &s.active {
-                            let base = (b * s.g + p as usize) * BK;
-                            let src = &s.invn[base..base + BK];
-                            s.smax[b * s.g + p as usize] = if s.sinv16.is_empty() {
-                                sqrt_max(src, &mut s.sinvn[base..base + BK])
-                            } else {
-                                sqrt_max_half(src, &mut s.sinv16[base..base + BK])
-                            };
-                        }
-                    }
-                }
+                // The first sweep also fills the square roots of the norms that the half-precision sweeps
+                // read (while each block's norms are in the cache).
+                let roots = Roots {
+                    full: &mut s.sinvn,
+                    half: &mut s.sinv16,
+                    smax: &mut s.smax,
+                };
+                pass.run(self.isa, first, &mut s.best, &mut s.invn, roots);
             }
             first = false;
             // OMP update for every active patch.
@@ -1366,6 +1360,15 @@ impl Scratch {
     }
 }
 
+/// Where the first sweep writes `√(1/q)` for the half-precision sweeps: `full` (f32) or `half` (IEEE half,
+/// AVX512-FP16), and the largest per (block, patch) into `smax`; all empty when no half-precision sweep
+/// follows.
+struct Roots<'a> {
+    full: &'a mut [f32],
+    half: &'a mut [u16],
+    smax: &'a mut [f32],
+}
+
 /// One correlation sweep over all atom blocks for the active patches.
 struct Pass<'s> {
     g: usize,
@@ -1475,7 +1478,7 @@ fn update_best(a: &[f32; BK], inv: &[f32; BK], b: usize, sel: &[u32], best: &mut
 }
 
 macro_rules! pass_body {
-    ($self:ident, $best:ident, $invn:ident, $fma:expr, $first:expr) => {{
+    ($self:ident, $best:ident, $invn:ident, $roots:ident, $fma:expr, $first:expr) => {{
         let n = $self.n;
         let nact = $self.active.len().max(1);
         let lines = $self.bstride.div_ceil(16);
@@ -1519,6 +1522,14 @@ macro_rules! pass_body {
                             1.0 / q[l]
                         } else {
                             0.0
+                        };
+                    }
+                    if !$roots.smax.is_empty() {
+                        let base = (b * $self.g + p) * BK;
+                        $roots.smax[b * $self.g + p] = if $roots.half.is_empty() {
+                            sqrt_max(inv, &mut $roots.full[base..base + BK])
+                        } else {
+                            sqrt_max_half(inv, &mut $roots.half[base..base + BK])
                         };
                     }
                 }
@@ -2077,22 +2088,29 @@ fn prefetch(v: &f32) {
 }
 
 impl Pass<'_> {
-    fn run(&self, isa: Isa, first: bool, best: &mut [(f32, u32)], invn: &mut [f32]) {
+    fn run(
+        &self,
+        isa: Isa,
+        first: bool,
+        best: &mut [(f32, u32)],
+        invn: &mut [f32],
+        roots: Roots<'_>,
+    ) {
         match (isa, first) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the features were detected at run time.
-            (Isa::Avx512, true) => unsafe { self.run_avx512::<true>(best, invn) },
+            (Isa::Avx512, true) => unsafe { self.run_avx512::<true>(best, invn, roots) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the features were detected at run time.
-            (Isa::Avx512, false) => unsafe { self.run_avx512::<false>(best, invn) },
+            (Isa::Avx512, false) => unsafe { self.run_avx512::<false>(best, invn, roots) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the features were detected at run time.
-            (Isa::Avx2, true) => unsafe { self.run_avx2::<true>(best, invn) },
+            (Isa::Avx2, true) => unsafe { self.run_avx2::<true>(best, invn, roots) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the features were detected at run time.
-            (Isa::Avx2, false) => unsafe { self.run_avx2::<false>(best, invn) },
-            (_, true) => self.run_scalar::<true>(best, invn),
-            (_, false) => self.run_scalar::<false>(best, invn),
+            (Isa::Avx2, false) => unsafe { self.run_avx2::<false>(best, invn, roots) },
+            (_, true) => self.run_scalar::<true>(best, invn, roots),
+            (_, false) => self.run_scalar::<false>(best, invn, roots),
         }
     }
 
@@ -2487,18 +2505,33 @@ impl Pass<'_> {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn run_avx512<const FIRST: bool>(&self, best: &mut [(f32, u32)], invn: &mut [f32]) {
-        pass_body!(self, best, invn, true, FIRST)
+    unsafe fn run_avx512<const FIRST: bool>(
+        &self,
+        best: &mut [(f32, u32)],
+        invn: &mut [f32],
+        roots: Roots<'_>,
+    ) {
+        pass_body!(self, best, invn, roots, true, FIRST)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn run_avx2<const FIRST: bool>(&self, best: &mut [(f32, u32)], invn: &mut [f32]) {
-        pass_body!(self, best, invn, true, FIRST)
+    unsafe fn run_avx2<const FIRST: bool>(
+        &self,
+        best: &mut [(f32, u32)],
+        invn: &mut [f32],
+        roots: Roots<'_>,
+    ) {
+        pass_body!(self, best, invn, roots, true, FIRST)
     }
 
-    fn run_scalar<const FIRST: bool>(&self, best: &mut [(f32, u32)], invn: &mut [f32]) {
-        pass_body!(self, best, invn, false, FIRST)
+    fn run_scalar<const FIRST: bool>(
+        &self,
+        best: &mut [(f32, u32)],
+        invn: &mut [f32],
+        roots: Roots<'_>,
+    ) {
+        pass_body!(self, best, invn, roots, false, FIRST)
     }
 }
 
