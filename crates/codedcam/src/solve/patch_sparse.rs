@@ -1111,14 +1111,12 @@ impl<'a> Problem<'a> {
             first = false;
             // OMP update for every active patch.
             // The selected columns are read from tables far larger than the caches: their rows are
-            // prefetched a few patches ahead.
-            let mut still = std::mem::take(&mut s.active);
-            let mut ahead = std::mem::take(&mut s.ahead);
-            ahead.clear();
-            ahead.extend_from_slice(&still);
-            let mut i = 0;
-            still.retain(|&p| {
-                if let Some(&q) = ahead.get(i + 4) {
+            // prefetched a few patches ahead. The patches that go on are kept in place, in order (slot
+            // `kept <= i`, so the entries still to be read are untouched).
+            let mut active = std::mem::take(&mut s.active);
+            let mut kept = 0;
+            for i in 0..active.len() {
+                if let Some(&q) = active.get(i + 4) {
                     let kk = s.best[q as usize].1;
                     if kk != u32::MAX {
                         let (b, lane) = (kk as usize / BK, kk as usize % BK);
@@ -1128,11 +1126,14 @@ impl<'a> Problem<'a> {
                         }
                     }
                 }
-                i += 1;
-                self.omp_update(s, p as usize, blocks, bstride)
-            });
-            s.active = still;
-            s.ahead = ahead;
+                let p = active[i];
+                if self.omp_update(s, p as usize, blocks, bstride) {
+                    active[kept] = p;
+                    kept += 1;
+                }
+            }
+            active.truncate(kept);
+            s.active = active;
         }
         for p in 0..g {
             stats.atoms += s.nsel[p] as u64;
@@ -1289,8 +1290,6 @@ struct Scratch {
     /// Patches in the current group (the stride of `invn`).
     g: usize,
     active: Vec<u32>,
-    /// A copy of `active` while it is being updated.
-    ahead: Vec<u32>,
     /// The blocks to recompute exactly in a half-precision sweep.
     cands: Vec<(u32, u32)>,
     est: Vec<f32>,
@@ -1352,7 +1351,6 @@ impl Scratch {
             },
             g,
             active: Vec::with_capacity(g),
-            ahead: Vec::with_capacity(g),
             cands: Vec::new(),
             est: vec![0.0; t * n],
             direct,
