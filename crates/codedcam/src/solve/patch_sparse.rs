@@ -1063,7 +1063,7 @@ impl<'a> Problem<'a> {
                             &mut s.best,
                             &mut s.bup,
                             &mut s.lb,
-                            Fp16Buffers {
+                            HalfBuffers {
                                 cands: &mut s.cands,
                                 acc16: &mut s.acc16,
                                 out16: &mut s.out16,
@@ -1089,7 +1089,7 @@ impl<'a> Problem<'a> {
                             &mut s.best,
                             &mut s.bup,
                             &mut s.lb,
-                            Fp16Buffers {
+                            HalfBuffers {
                                 cands: &mut s.cands,
                                 acc16: &mut [],
                                 out16: &mut [],
@@ -1668,8 +1668,8 @@ struct HalfInputs<'a> {
     rn: &'a [f32],
 }
 
-/// The per-thread buffers of the AVX512-FP16 sweep.
-struct Fp16Buffers<'a> {
+/// The per-thread buffers of a half-precision sweep (all but `cands` only for the AVX512-FP16 one).
+struct HalfBuffers<'a> {
     /// The (block, active patch) pairs to recompute exactly (every half-precision sweep).
     cands: &'a mut Vec<(u32, u32)>,
     acc16: &'a mut [Acc16],
@@ -2132,7 +2132,7 @@ impl Pass<'_> {
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
-        fp: Fp16Buffers<'_>,
+        fp: HalfBuffers<'_>,
     ) {
         const { assert!(BK == 64) };
         let bup = &mut bup[..self.active.len() * self.nb];
