@@ -479,3 +479,99 @@ fn a_raw_capture_is_normalised_by_the_calibration_before_reconstruction() {
         .unwrap();
     assert!(off < psnr - 10.0, "{off} vs {psnr}");
 }
+
+#[test]
+fn new_solvers_run_from_the_cli_and_refuse_bad_settings_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let (coded, mask, truth) = capture(dir.path());
+    let psnr = |est: &Path| {
+        let o = codedcam(&["eval", p(&truth), p(est), "--json"]);
+        ok(&o);
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()["psnr"]
+            .as_f64()
+            .unwrap()
+    };
+    let gap = dir.path().join("gap.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&coded),
+        "--mask",
+        p(&mask),
+        "--solver",
+        "gap-tv",
+        "-q",
+        "-o",
+        p(&gap),
+    ]));
+    let tv3 = dir.path().join("tv3.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&coded),
+        "--mask",
+        p(&mask),
+        "--solver",
+        "gap-tv3",
+        "--temporal-weight",
+        "1",
+        "-q",
+        "-o",
+        p(&tv3),
+    ]));
+    let desci = dir.path().join("desci.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&coded),
+        "--mask",
+        p(&mask),
+        "--solver",
+        "desci",
+        "--schedule",
+        "25:4,12:4",
+        "-q",
+        "-o",
+        p(&desci),
+    ]));
+    let (g, t3, d) = (psnr(&gap), psnr(&tv3), psnr(&desci));
+    eprintln!("GAP-TV {g:.2} dB, GAP-TV3 {t3:.2} dB, DeSCI {d:.2} dB");
+    assert!(t3 > g, "gap-tv3 {t3} dB vs gap-tv {g} dB");
+    assert!(d > g, "desci {d} dB vs gap-tv {g} dB");
+    // Bad settings: exit 2 naming the flag, and no output written.
+    let out = dir.path().join("bad.npy");
+    for (args, needle) in [
+        (
+            vec!["--solver", "desci", "--schedule", "25:0"],
+            "--schedule",
+        ),
+        (vec!["--solver", "desci", "--schedule", "abc"], "--schedule"),
+        (
+            vec!["--solver", "desci", "--schedule", "300:5"],
+            "--schedule",
+        ),
+        (
+            vec!["--solver", "gap-tv", "--schedule", "25:5"],
+            "--schedule",
+        ),
+        (
+            vec!["--solver", "gap-tv3", "--temporal-weight", "-1"],
+            "--temporal-weight",
+        ),
+        (
+            vec!["--solver", "omp", "--temporal-weight", "1"],
+            "--temporal-weight",
+        ),
+        (vec!["--solver", "desci", "--preset", "slow"], "--preset"),
+    ] {
+        let mut a = vec![
+            "reconstruct",
+            p(&coded),
+            "--mask",
+            p(&mask),
+            "-q",
+            "-o",
+            p(&out),
+        ];
+        a.extend(args.iter());
+        assert_error(&codedcam(&a), &[needle]);
+        assert!(!out.exists(), "{args:?} left an output");
+    }
+}

@@ -473,6 +473,7 @@ fn options(
         tv_weight_final,
         threads,
         clip,
+        ..SolverOptions::default()
     }
 }
 
@@ -515,7 +516,7 @@ fn run_reconstruct(
 
 /// The video (T, H, W) float32 from one coded image (H, W) and its mask (`codedcam reconstruct`).
 #[pyfunction]
-#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true))]
+#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true, temporal_weight=None, preset="fast", schedule=None))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct(
     py: Python<'_>,
@@ -531,17 +532,25 @@ fn reconstruct(
     tv_weight_final: Option<f32>,
     threads: Option<usize>,
     clip: bool,
+    temporal_weight: Option<f32>,
+    preset: &str,
+    schedule: Option<Vec<(f32, usize)>>,
 ) -> PyResult<Py<PyAny>> {
-    let opts = options(
-        sparsity,
-        tolerance,
-        stride,
-        iterations,
-        tv_weight,
-        tv_weight_final,
-        threads,
-        clip,
-    );
+    let opts = SolverOptions {
+        temporal_weight,
+        preset: parse(preset)?,
+        schedule,
+        ..options(
+            sparsity,
+            tolerance,
+            stride,
+            iterations,
+            tv_weight,
+            tv_weight_final,
+            threads,
+            clip,
+        )
+    };
     run_reconstruct(py, coded, mask, dictionary, solver, opts, None)
 }
 

@@ -20,6 +20,13 @@ pub enum SolverArg {
     /// P2C2 (Reddy et al. 2011) on one coded image: wavelet-sparse FISTA, then optical-flow brightness
     /// constancy, iterated (any mask; usually bernoulli)
     P2c2,
+    /// GAP with spatio-temporal TV (2D TV plus a weighted temporal difference): no flicker on single-bump
+    /// masks; no dictionary
+    GapTv3,
+    /// DeSCI-class (Liu et al. 2019): GAP with the nonlocal low-rank prior (block matching over space and
+    /// time, weighted nuclear-norm shrinkage), warm-started from GAP-TV; the best quality on CACTI masks, no
+    /// dictionary (see --preset, --schedule)
+    Desci,
 }
 
 impl From<SolverArg> for Solver {
@@ -30,6 +37,8 @@ impl From<SolverArg> for Solver {
             SolverArg::ThinOut => Solver::ThinOut,
             SolverArg::FlexibleVoxels => Solver::FlexibleVoxels,
             SolverArg::P2c2 => Solver::P2c2,
+            SolverArg::GapTv3 => Solver::GapTv3,
+            SolverArg::Desci => Solver::Desci,
         }
     }
 }
@@ -111,6 +120,21 @@ pub struct ReconstructArgs {
     /// GAP-TV: TV weight at the last iteration (geometric schedule) [default: 0.2]
     #[arg(long, value_name = "W")]
     tv_weight_final: Option<f32>,
+    /// gap-tv3: weight of the temporal difference against the spatial ones (0 = 2D TV; raising it removes
+    /// more flicker and blurs fast motion more) [default: 1]
+    #[arg(long, value_name = "W")]
+    temporal_weight: Option<f32>,
+    /// desci: the schedule; fast = codedcam's (GAP-TV warm start, then noise levels 25, 12, 6 grey levels
+    /// with 10 iterations each: under a minute per 256x256x8 image on 2 cores), paper = DeSCI's published one
+    /// (GAP-TV 100 iterations, then 100, 50, 25, 12, 6 grey levels with 60 iterations each, block matching
+    /// every 20: tens of minutes)
+    #[arg(long, value_name = "P", default_value = "fast", value_parser = ["fast", "paper"])]
+    preset: String,
+    /// desci: a schedule of your own instead of the preset's, as GREY:ITERATIONS,... (noise level of the
+    /// low-rank prior in 8-bit grey levels, falling; more iterations and lower final levels buy detail at
+    /// the cost of time), e.g. 25:10,12:10,6:10
+    #[arg(long, value_name = "LIST")]
+    schedule: Option<String>,
     /// Worker threads [default: all cores]; the result is the same for any number
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
@@ -214,25 +238,37 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         }
         _ => None,
     };
+    let schedule = a.schedule.as_deref().map(parse_schedule).transpose()?;
+    if schedule.is_some() && solver != Solver::Desci {
+        bail!("--schedule applies to --solver desci only (got --solver {solver})");
+    }
+    if a.temporal_weight.is_some() && solver != Solver::GapTv3 {
+        bail!("--temporal-weight applies to --solver gap-tv3 only (got --solver {solver})");
+    }
     let options = SolverOptions {
         iterations: a.iterations,
         tv_weight: a.tv_weight,
         tv_weight_final: a.tv_weight_final,
+        temporal_weight: a.temporal_weight,
+        preset: a.preset.parse().context("--preset")?,
+        schedule,
         clip: !a.no_clip,
         ..a.omp.options(a.threads)
     };
     options.validate(solver).context(match solver {
         Solver::Omp => "--sparsity / --tolerance / --stride",
+        Solver::GapTv3 => "--iterations / --tv-weight / --temporal-weight",
+        Solver::Desci => "--preset / --schedule",
         _ => "--iterations / --tv-weight",
     })?;
-    if solver == Solver::GapTv {
+    if matches!(solver, Solver::GapTv | Solver::GapTv3 | Solver::Desci) {
         warn_never_open(&mask.operator().context("--mask")?);
     }
     let bar = progress_bar(a.quiet, 0, solver_label(solver));
     let observer = |p: SolverProgress| {
         bar.set_length(p.total as u64);
         bar.set_position(p.done as u64);
-        if solver == Solver::P2c2 {
+        if matches!(solver, Solver::P2c2 | Solver::Desci) {
             bar.set_message(p.stage);
         }
     };
@@ -270,9 +306,41 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
             info.iterations,
             info.elapsed.as_secs_f64()
         ),
+        SolverInfo::GapTv3(info) if !a.quiet => eprintln!(
+            "GAP-TV3: {} iterations, {:.1} s",
+            info.iterations,
+            info.elapsed.as_secs_f64()
+        ),
+        SolverInfo::Desci(warm, info) if !a.quiet => eprintln!(
+            "DeSCI: GAP-TV warm start {} iterations, low-rank {} iterations, {:.1} s",
+            warm.iterations,
+            info.iterations,
+            (warm.elapsed + info.elapsed).as_secs_f64()
+        ),
         _ => {}
     }
     write_outputs(&a, &estimate)
+}
+
+/// Parses `--schedule GREY:ITERATIONS,...`.
+fn parse_schedule(s: &str) -> Result<Vec<(f32, usize)>> {
+    s.split(',')
+        .map(|stage| {
+            let (g, n) = stage.split_once(':').with_context(|| {
+                format!(
+                    "--schedule: stage '{stage}' is not GREY:ITERATIONS (e.g. 25:10,12:10,6:10)"
+                )
+            })?;
+            let g: f32 = g.trim().parse().with_context(|| {
+                format!("--schedule: '{g}' is not a noise level in grey levels")
+            })?;
+            let n: usize = n
+                .trim()
+                .parse()
+                .with_context(|| format!("--schedule: '{n}' is not a number of iterations"))?;
+            Ok((g, n))
+        })
+        .collect()
 }
 
 fn solver_label(s: Solver) -> &'static str {
@@ -282,6 +350,8 @@ fn solver_label(s: Solver) -> &'static str {
         Solver::ThinOut => "thin-out",
         Solver::FlexibleVoxels => "flexible voxels",
         Solver::P2c2 => "P2C2",
+        Solver::GapTv3 => "GAP-TV3",
+        Solver::Desci => "DeSCI",
     }
 }
 

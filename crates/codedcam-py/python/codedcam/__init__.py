@@ -183,13 +183,16 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
                 solver: str = "omp", sparsity: int = _SPARSITY, tolerance: float = _TOLERANCE,
                 stride: int = _STRIDE, iterations: Optional[int] = None, tv_weight: Optional[float] = None,
                 tv_weight_final: Optional[float] = None, threads: Optional[int] = None,
-                clip: bool = _CLIP) -> np.ndarray:
+                clip: bool = _CLIP, temporal_weight: Optional[float] = None, preset: str = "fast",
+                schedule: Optional[List[Tuple[float, int]]] = None) -> np.ndarray:
     """The video ``(T, H, W)`` ``float32`` from one coded image ``(H, W)`` ``float32`` and its mask
     ``(T, H, W)`` (``codedcam reconstruct``).
 
     ``solver``: ``"omp"`` (the paper's per-patch OMP over ``dictionary`` ``(K, T, M, M)``; default the
     built-in dictionary for the mask's T), ``"gap-tv"``, ``"thin-out"`` (thin-out mask), ``"flexible-voxels"``
-    (grid mask) or ``"p2c2"``. OMP: at most ``sparsity`` atoms per patch, stop at a residual of
+    (grid mask), ``"p2c2"``, ``"gap-tv3"`` (GAP with spatio-temporal TV; ``temporal_weight``, default 1) or
+    ``"desci"`` (GAP with the nonlocal low-rank prior, warm-started from GAP-TV; ``preset`` ``"fast"`` or
+    ``"paper"``, or a ``schedule`` of ``(grey levels, iterations)`` stages). OMP: at most ``sparsity`` atoms per patch, stop at a residual of
     ``tolerance`` times the coded patch's norm, patches every ``stride`` pixels. GAP-TV: ``iterations``, TV
     weight from ``tv_weight`` (0.4) to ``tv_weight_final`` (0.2; a lone ``tv_weight`` fixes both).
     ``threads``: worker threads (default all cores; the result is the same). ``clip``: clip to ``[0, 1]``.
@@ -203,7 +206,8 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
     """
     return _n.reconstruct(coded, mask, dictionary, solver=solver, sparsity=sparsity, tolerance=tolerance,
                           stride=stride, iterations=iterations, tv_weight=tv_weight,
-                          tv_weight_final=tv_weight_final, threads=threads, clip=clip)
+                          tv_weight_final=tv_weight_final, threads=threads, clip=clip,
+                          temporal_weight=temporal_weight, preset=preset, schedule=schedule)
 
 
 def reconstruct_tile(coded: np.ndarray, mask: np.ndarray, origin: Tuple[int, int], image: Tuple[int, int],

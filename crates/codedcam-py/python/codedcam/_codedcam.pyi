@@ -21,7 +21,8 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
 def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.ndarray] = None, *, solver: str = "omp",
                 sparsity: int = 10, tolerance: float = 1e-3, stride: int = 1, iterations: Optional[int] = None,
                 tv_weight: Optional[float] = None, tv_weight_final: Optional[float] = None,
-                threads: Optional[int] = None, clip: bool = True) -> np.ndarray: ...
+                threads: Optional[int] = None, clip: bool = True, temporal_weight: Optional[float] = None,
+                preset: str = "fast", schedule: Optional[List[Tuple[float, int]]] = None) -> np.ndarray: ...
 def reconstruct_tile(coded: np.ndarray, mask: np.ndarray, origin: Tuple[int, int], image: Tuple[int, int],
                      dictionary: Optional[np.ndarray] = None, *, solver: str = "omp", sparsity: int = 10,
                      tolerance: float = 1e-3, stride: int = 1, threads: Optional[int] = None,

@@ -18,6 +18,8 @@
 
 use super::gap_tv::{self, GapTvInfo, GapTvParams};
 use super::patch_sparse::{self, PatchSparseInfo, PatchSparseParams, Tile, Tolerance};
+use super::pnp::{self, PnpInfo, PnpParams, Stage};
+use super::prior::{LowRankDenoiser, LowRankParams, Tv3Denoiser};
 use crate::baseline::flexible_voxels::{self as fv, FlexibleVoxelsInfo, FlexibleVoxelsParams};
 use crate::baseline::p2c2::{self, P2c2Info, P2c2Params};
 use crate::baseline::thin_out::{self, ThinOutInfo, ThinOutParams};
@@ -48,16 +50,56 @@ pub enum Solver {
     FlexibleVoxels,
     /// P2C2 (Reddy et al. 2011) on one coded image (any mask; usually bernoulli).
     P2c2,
+    /// GAP with spatio-temporal TV ([`Tv3Denoiser`]): GAP-TV without the flicker of 2D TV on
+    /// single-bump masks. No dictionary.
+    GapTv3,
+    /// DeSCI-class: GAP with the nonlocal low-rank prior ([`LowRankDenoiser`]), warm-started from
+    /// GAP-TV, on codedcam's fast schedule ([`Preset::Fast`]) or DeSCI's own ([`Preset::Paper`]). No
+    /// dictionary; any mask.
+    Desci,
+}
+
+/// Which noise-level schedule the iterative priors run.
+///
+/// ```
+/// use codedcam::solve::method::Preset;
+/// assert_eq!("paper".parse::<Preset>().unwrap(), Preset::Paper);
+/// assert_eq!(Preset::default(), Preset::Fast);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Preset {
+    /// codedcam's schedule: seconds to a minute per 256 × 256 × 8 coded image on two cores.
+    #[default]
+    Fast,
+    /// The published schedule (DeSCI: GAP-TV 100 iterations, then σ = 100, 50, 25, 12, 6 grey levels with
+    /// 60 iterations each, block matching every 20): tens of minutes per coded image.
+    Paper,
+}
+
+impl std::str::FromStr for Preset {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "fast" => Ok(Preset::Fast),
+            "paper" => Ok(Preset::Paper),
+            _ => Err(Error::param(
+                "preset",
+                format!("unknown preset '{s}'; expected fast or paper"),
+            )),
+        }
+    }
 }
 
 impl Solver {
     /// Every method, in the command line's order.
-    pub const ALL: [Solver; 5] = [
+    pub const ALL: [Solver; 7] = [
         Solver::Omp,
         Solver::GapTv,
         Solver::ThinOut,
         Solver::FlexibleVoxels,
         Solver::P2c2,
+        Solver::GapTv3,
+        Solver::Desci,
     ];
 
     /// The kebab-case name used on the command line and in Python.
@@ -72,6 +114,8 @@ impl Solver {
             Solver::ThinOut => "thin-out",
             Solver::FlexibleVoxels => "flexible-voxels",
             Solver::P2c2 => "p2c2",
+            Solver::GapTv3 => "gap-tv3",
+            Solver::Desci => "desci",
         }
     }
 
@@ -141,6 +185,12 @@ pub struct SolverOptions {
     pub tv_weight: Option<f32>,
     /// GAP-TV: TV weight at the last iteration (geometric schedule) [default 0.2, or `tv_weight`].
     pub tv_weight_final: Option<f32>,
+    /// gap-tv3: the temporal weight `w_t` of spatio-temporal TV [default 1].
+    pub temporal_weight: Option<f32>,
+    /// desci: the schedule preset.
+    pub preset: Preset,
+    /// desci: a schedule of its own (noise level in 8-bit grey levels, iterations), replacing the preset's.
+    pub schedule: Option<Vec<(f32, usize)>>,
     /// Worker threads (`None`: the current rayon pool); the result is the same for any number.
     pub threads: Option<usize>,
     /// Clip the estimate to the valid video range `[0, 1]`.
@@ -160,6 +210,9 @@ impl Default for SolverOptions {
             iterations: None,
             tv_weight: None,
             tv_weight_final: None,
+            temporal_weight: None,
+            preset: Preset::Fast,
+            schedule: None,
             threads: None,
             clip: true,
         }
@@ -207,6 +260,75 @@ impl SolverOptions {
         params
     }
 
+    /// gap-tv3's schedule and spatio-temporal TV: GAP-TV's iterations and geometric weight schedule (the TV
+    /// weight is the noise level of each iteration), with temporal weight `w_t`.
+    ///
+    /// ```
+    /// let (p, wt, iters) = codedcam::solve::method::SolverOptions::default().gap_tv3();
+    /// assert_eq!((wt, iters, p.iterations()), (1.0, 5, 50));
+    /// ```
+    pub fn gap_tv3(&self) -> (PnpParams, f32, usize) {
+        let g = self.gap_tv();
+        let stages = (0..g.iterations)
+            .map(|i| Stage {
+                sigma: g.weight_at(i),
+                iterations: 1,
+            })
+            .collect();
+        let params = PnpParams {
+            stages,
+            clip: self.clip,
+            ..PnpParams::default()
+        };
+        (params, self.temporal_weight.unwrap_or(1.0), g.tv_iterations)
+    }
+
+    /// desci's warm start, schedule and prior.
+    ///
+    /// ```
+    /// use codedcam::solve::method::{Preset, SolverOptions};
+    /// let (warm, pnp, prior) = SolverOptions::default().desci();
+    /// assert_eq!(warm.iterations, 50);
+    /// assert!(pnp.iterations() > 10);
+    /// let (warm, pnp, prior) = SolverOptions { preset: Preset::Paper, ..Default::default() }.desci();
+    /// assert_eq!((warm.iterations, pnp.iterations(), prior.rematch), (100, 300, 20));
+    /// ```
+    pub fn desci(&self) -> (GapTvParams, PnpParams, LowRankParams) {
+        let (mut warm, sched, prior) = match self.preset {
+            Preset::Fast => (
+                GapTvParams::default(),
+                DESCI_FAST_SCHEDULE.to_vec(),
+                LowRankParams::default(),
+            ),
+            Preset::Paper => (
+                GapTvParams {
+                    iterations: 100,
+                    tv_weight: 0.07,
+                    tv_weight_final: 0.07,
+                    tv_iterations: 5,
+                    denoiser: gap_tv::TvDenoiser::Clipping,
+                    ..GapTvParams::default()
+                },
+                [(100.0, 60), (50.0, 60), (25.0, 60), (12.0, 60), (6.0, 60)].to_vec(),
+                LowRankParams::paper(),
+            ),
+        };
+        warm.threads = self.threads;
+        let sched = self.schedule.clone().unwrap_or(sched);
+        let pnp = PnpParams {
+            stages: sched
+                .iter()
+                .map(|&(grey, iterations)| Stage {
+                    sigma: grey / 255.0,
+                    iterations,
+                })
+                .collect(),
+            clip: self.clip,
+            ..PnpParams::default()
+        };
+        (warm, pnp, prior)
+    }
+
     /// Checks the settings of `solver` before any work.
     ///
     /// ```
@@ -223,6 +345,34 @@ impl SolverOptions {
             Solver::Omp => self.patch_sparse().validate().map(|_| ()),
             Solver::GapTv => self.gap_tv().validate().map(|_| ()),
             Solver::ThinOut | Solver::FlexibleVoxels | Solver::P2c2 => Ok(()),
+            Solver::GapTv3 => {
+                self.gap_tv().validate()?;
+                let wt = self.temporal_weight.unwrap_or(1.0);
+                if !(wt.is_finite() && (0.0..=100.0).contains(&wt)) {
+                    return Err(Error::param(
+                        "temporal-weight",
+                        format!("the temporal TV weight must lie in [0, 100], got {wt}"),
+                    ));
+                }
+                self.gap_tv3().0.validate()
+            }
+            Solver::Desci => {
+                let (warm, pnp, prior) = self.desci();
+                warm.validate()?;
+                prior.validate()?;
+                for &(grey, n) in self.schedule.iter().flatten() {
+                    if !(grey.is_finite() && grey > 0.0 && grey <= 255.0) || n == 0 || n > 10_000 {
+                        return Err(Error::param(
+                            "schedule",
+                            format!(
+                                "each stage is GREY:ITERATIONS with 0 < GREY <= 255 (8-bit grey levels) and \
+                                 1..=10000 iterations, got {grey}:{n}"
+                            ),
+                        ));
+                    }
+                }
+                pnp.validate()
+            }
         }
     }
 }
@@ -277,10 +427,32 @@ pub enum SolverInfo {
     FlexibleVoxels(FlexibleVoxelsInfo),
     /// P2C2.
     P2c2(Box<P2c2Info>),
+    /// gap-tv3.
+    GapTv3(PnpInfo),
+    /// desci: the GAP-TV warm start and the low-rank stage.
+    Desci(GapTvInfo, PnpInfo),
 }
+
+/// desci's fast schedule: (noise level in 8-bit grey levels, iterations), after a GAP-TV warm start.
+pub const DESCI_FAST_SCHEDULE: [(f32, usize); 3] = [(25.0, 10), (12.0, 10), (6.0, 10)];
 
 /// Observer of [`SolverProgress`]; called from worker threads.
 pub type SolverObserver<'a> = &'a (dyn Fn(SolverProgress) + Sync);
+
+/// Runs `f` on a pool of `threads` threads (`None`: the current pool).
+fn with_threads<R: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce() -> Result<R> + Send,
+) -> Result<R> {
+    match threads {
+        None => f(),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| Error::param("threads", format!("cannot start {n} threads: {e}")))?
+            .install(f),
+    }
+}
 
 /// Reconstructs a video `(T, H, W)` from a coded image `(H, W)` and its mask with `solver`; `dict` is
 /// OMP's dictionary (the caller picks a default, e.g. the built-in one for the mask's `T`). With `tile`,
@@ -391,6 +563,70 @@ pub fn reconstruct(
             };
             let (v, info) = p2c2::reconstruct_with(coded, &op, &P2c2Params::default(), &mut obs)?;
             (v, SolverInfo::P2c2(Box::new(info)))
+        }
+        Solver::GapTv3 => {
+            let op = mask.operator()?;
+            let (params, wt, tv_iter) = options.gap_tv3();
+            let mut prior = Tv3Denoiser::new(wt, tv_iter);
+            let run = || -> Result<(Video, PnpInfo)> {
+                let obs = |r: &pnp::PnpReport| {
+                    if let Some(o) = observer {
+                        o(SolverProgress {
+                            done: r.iteration,
+                            total: r.iterations,
+                            stage: "GAP-TV3",
+                        });
+                    }
+                    std::ops::ControlFlow::Continue(())
+                };
+                pnp::reconstruct(&op, coded, &mut prior, &params, None, Some(&obs))
+            };
+            let (v, info) = with_threads(options.threads, run)?;
+            (v, SolverInfo::GapTv3(info))
+        }
+        Solver::Desci => {
+            let op = mask.operator()?;
+            let (warm, params, prior_params) = options.desci();
+            let total = warm.iterations + params.iterations();
+            let mut prior = LowRankDenoiser::new(prior_params)?;
+            let run = || -> Result<(Video, GapTvInfo, PnpInfo)> {
+                let warm_obs = |r: gap_tv::IterationReport| {
+                    if let Some(o) = observer {
+                        o(SolverProgress {
+                            done: r.iteration,
+                            total,
+                            stage: "GAP-TV warm start",
+                        });
+                    }
+                };
+                let warm_params = GapTvParams {
+                    threads: None,
+                    ..warm.clone()
+                };
+                let (start, warm_info) =
+                    gap_tv::reconstruct(&op, coded, &warm_params, Some(&warm_obs))?;
+                let obs = |r: &pnp::PnpReport| {
+                    if let Some(o) = observer {
+                        o(SolverProgress {
+                            done: warm.iterations + r.iteration,
+                            total,
+                            stage: "DeSCI low-rank",
+                        });
+                    }
+                    std::ops::ControlFlow::Continue(())
+                };
+                let (v, info) = pnp::reconstruct(
+                    &op,
+                    coded,
+                    &mut prior,
+                    &params,
+                    Some(start.view()),
+                    Some(&obs),
+                )?;
+                Ok((v, warm_info, info))
+            };
+            let (v, warm_info, info) = with_threads(options.threads, run)?;
+            (v, SolverInfo::Desci(warm_info, info))
         }
     };
     let mut video = video;
