@@ -5,7 +5,7 @@
 use codedcam::metric::psnr;
 use codedcam::scene::{Scene, SceneKind};
 use codedcam::sensing::{CodedExposure, Mask};
-use codedcam::shutter::pixel_bump::PixelBump;
+use codedcam::shutter::PixelBump;
 use codedcam::shutter::Shutter;
 use codedcam::solve::method::{reconstruct, Solver, SolverOptions};
 use codedcam::solve::pnp::{self, PnpParams, Scheme, Stage};

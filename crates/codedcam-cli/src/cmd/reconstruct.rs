@@ -130,6 +130,10 @@ pub struct ReconstructArgs {
     /// every 20: tens of minutes)
     #[arg(long, value_name = "P", default_value = "fast", value_parser = ["fast", "paper"])]
     preset: String,
+    /// desci: the warm start: gap-tv (DeSCI's) or gap-tv3 (better on single-bump pixel masks, whose 2D-TV
+    /// estimate flickers)
+    #[arg(long, value_name = "S", default_value = "gap-tv", value_parser = ["gap-tv", "gap-tv3"])]
+    warm_start: String,
     /// desci: a schedule of your own instead of the preset's, as GREY:ITERATIONS,... (noise level of the
     /// low-rank prior in 8-bit grey levels, falling; more iterations and lower final levels buy detail at
     /// the cost of time), e.g. 25:10,12:10,6:10
@@ -251,6 +255,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         tv_weight_final: a.tv_weight_final,
         temporal_weight: a.temporal_weight,
         preset: a.preset.parse().context("--preset")?,
+        warm_start: a.warm_start.parse().context("--warm-start")?,
         schedule,
         clip: !a.no_clip,
         ..a.omp.options(a.threads)
@@ -312,7 +317,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
             info.elapsed.as_secs_f64()
         ),
         SolverInfo::Desci(warm, info) if !a.quiet => eprintln!(
-            "DeSCI: GAP-TV warm start {} iterations, low-rank {} iterations, {:.1} s",
+            "DeSCI: warm start {} iterations, low-rank {} iterations, {:.1} s",
             warm.iterations,
             info.iterations,
             (warm.elapsed + info.elapsed).as_secs_f64()

@@ -59,6 +59,35 @@ pub enum Solver {
     Desci,
 }
 
+/// The warm start of desci.
+///
+/// ```
+/// use codedcam::solve::method::WarmStart;
+/// assert_eq!("gap-tv3".parse::<WarmStart>().unwrap(), WarmStart::GapTv3);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum WarmStart {
+    /// GAP-TV (DeSCI's own warm start).
+    #[default]
+    GapTv,
+    /// GAP with spatio-temporal TV (better on single-bump pixel masks, where 2D TV flickers).
+    GapTv3,
+}
+
+impl std::str::FromStr for WarmStart {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "gap-tv" => Ok(WarmStart::GapTv),
+            "gap-tv3" => Ok(WarmStart::GapTv3),
+            _ => Err(Error::param(
+                "warm-start",
+                format!("unknown warm start '{s}'; expected gap-tv or gap-tv3"),
+            )),
+        }
+    }
+}
+
 /// Which noise-level schedule the iterative priors run.
 ///
 /// ```
@@ -189,6 +218,8 @@ pub struct SolverOptions {
     pub temporal_weight: Option<f32>,
     /// desci: the schedule preset.
     pub preset: Preset,
+    /// desci: the warm start.
+    pub warm_start: WarmStart,
     /// desci: a schedule of its own (noise level in 8-bit grey levels, iterations), replacing the preset's.
     pub schedule: Option<Vec<(f32, usize)>>,
     /// Worker threads (`None`: the current rayon pool); the result is the same for any number.
@@ -212,6 +243,7 @@ impl Default for SolverOptions {
             tv_weight_final: None,
             temporal_weight: None,
             preset: Preset::Fast,
+            warm_start: WarmStart::GapTv,
             schedule: None,
             threads: None,
             clip: true,
@@ -603,8 +635,36 @@ pub fn reconstruct(
                     threads: None,
                     ..warm.clone()
                 };
-                let (start, warm_info) =
-                    gap_tv::reconstruct(&op, coded, &warm_params, Some(&warm_obs))?;
+                let (start, warm_info) = match options.warm_start {
+                    WarmStart::GapTv => {
+                        gap_tv::reconstruct(&op, coded, &warm_params, Some(&warm_obs))?
+                    }
+                    WarmStart::GapTv3 => {
+                        let (p3, wt, tv_iter) = SolverOptions {
+                            iterations: Some(warm.iterations),
+                            ..options.clone()
+                        }
+                        .gap_tv3();
+                        let obs3 = |r: &pnp::PnpReport| {
+                            warm_obs(gap_tv::IterationReport {
+                                iteration: r.iteration,
+                                iterations: r.iterations,
+                                residual: r.residual,
+                                tv_weight: r.sigma,
+                            });
+                            std::ops::ControlFlow::Continue(())
+                        };
+                        let mut tv3 = Tv3Denoiser::new(wt, tv_iter);
+                        let (v, i) =
+                            pnp::reconstruct(&op, coded, &mut tv3, &p3, None, Some(&obs3))?;
+                        let info = GapTvInfo {
+                            iterations: i.iterations,
+                            residual: i.residual,
+                            elapsed: i.elapsed,
+                        };
+                        (v, info)
+                    }
+                };
                 let obs = |r: &pnp::PnpReport| {
                     if let Some(o) = observer {
                         o(SolverProgress {
