@@ -1,8 +1,9 @@
 //! # codedcam-io
 //!
 //! File formats for [codedcam](codedcam): read videos, shutter masks and coded images from NumPy `.npy`,
-//! folders of PNG frames, single PNG images, MATLAB v5 `.mat` files and (with the cargo feature `ffmpeg`)
-//! video files; write `.npy`, PNG frames, single PNGs and animated GIFs.
+//! folders of PNG frames, single PNG images, MATLAB v5 `.mat` files, MATLAB v7.3 `.mat` files (with the
+//! cargo feature `hdf5`), multi-page TIFF stacks and (with the cargo feature `ffmpeg`) video files; write
+//! `.npy`, TIFF stacks, PNG frames, single PNGs and animated GIFs.
 //!
 //! Every reader returns an [`Array`] in the element type of the file; the loaders [`load_video`],
 //! [`load_mask`] and [`load_coded`] convert it to the library's types ([`codedcam::video::Video`],
@@ -17,6 +18,11 @@
 //! * `ffmpeg` (off by default): video files through `ffmpeg-next` 9, built against the system's FFmpeg
 //!   libraries (5.1 or later; on Debian `apt-get install libavcodec-dev libavformat-dev libavutil-dev
 //!   libswscale-dev libavdevice-dev libavfilter-dev pkg-config clang`; the tests also use the `ffmpeg` command).
+//! * `hdf5` (off by default): MATLAB v7.3 `.mat` files (HDF5) through `hdf5-metno` 0.15, built against the
+//!   system's HDF5 library (1.10 or later; on Debian `apt-get install libhdf5-dev`). Without it a v7.3 file
+//!   is an error naming the feature. See [`mat`] for the layout and why a binding rather than a pure-Rust
+//!   reader.
+//! * `tiff` (image-rs) decodes and encodes TIFF stacks ([`tiff_stack`]).
 //! * `npyz` parses `.npy` headers; `png` and `gif` encode and decode images; `flate2` inflates MATLAB's
 //!   compressed elements (the `matfile` crate was evaluated and not used, see [`mat`]); `tempfile` makes the
 //!   temporary files of atomic writes.
@@ -40,8 +46,10 @@ pub mod ffmpeg;
 pub mod gif;
 pub mod inputs;
 pub mod mat;
+mod mat73;
 pub mod npy;
 pub mod png_frames;
+pub mod tiff_stack;
 
 pub use array::{limits, Array, DType, Element, Scale};
 pub use error::{Error, ErrorKind, Result};
@@ -67,8 +75,10 @@ pub enum Format {
     Png,
     /// NumPy `.npy`.
     Npy,
-    /// MATLAB `.mat` (v5).
+    /// MATLAB `.mat` (v5; v7.3 with the feature `hdf5`).
     Mat,
+    /// A TIFF file: one page or a multi-page stack (`tif`, `tiff`).
+    Tiff,
     /// A video file read through FFmpeg (`mp4 avi mov mkv webm m4v mpg mpeg`).
     Video,
 }
@@ -89,6 +99,7 @@ impl Format {
             "npy" => Some(Format::Npy),
             "mat" => Some(Format::Mat),
             "png" => Some(Format::Png),
+            "tif" | "tiff" => Some(Format::Tiff),
             "mp4" | "avi" | "mov" | "mkv" | "webm" | "m4v" | "mpg" | "mpeg" => Some(Format::Video),
             _ => None,
         }
@@ -109,8 +120,8 @@ fn read_any(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, Format
         } else {
             unsupported(
                 path,
-                "unknown file type; expected a folder of PNG frames, .npy, .mat, .png, or a video file \
-                 (mp4, avi, mov, ...)",
+                "unknown file type; expected a folder of PNG frames, .npy, .mat, .png, .tif, or a video \
+                 file (mp4, avi, mov, ...)",
             )
         }
     })?;
@@ -125,6 +136,7 @@ fn read_any(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, Format
         Format::Png => png_frames::read_png(path)?,
         Format::Npy => npy::read(path)?,
         Format::Mat => read_mat(path, var, want)?,
+        Format::Tiff => tiff_stack::read_tiff(path)?,
         Format::Video => read_video_file(path)?,
     };
     Ok((a, format))
@@ -209,7 +221,7 @@ pub fn load_video(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array3<f3
 
 /// Loads a binary shutter mask `(T, H, W)` as `u8` 0/1. From `.npy` and `.mat` files the values must be
 /// exactly 0 or 1 (any type, e.g. a MATLAB `single` 0/1 mask); from PNG frames (and video files) black and
-/// white, 0 and 255 (or 65535). Any other value is an error giving its index.
+/// white, 0 and 255 (or 65535); from a TIFF stack either. Any other value is an error giving its index.
 ///
 /// ```
 /// let dir = tempfile::tempdir().unwrap();
@@ -224,6 +236,14 @@ pub fn load_mask(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array3<u8>
     let scale = match format {
         Format::PngFolder | Format::Png | Format::Video => Scale::TypeMax,
         Format::Npy | Format::Mat => Scale::Raw,
+        Format::Tiff => match a.to_mask(Scale::Raw) {
+            Ok(m) => return Ok(m),
+            // An image editor's black-and-white stack: 0 and the type's maximum.
+            Err(e) => match a.to_mask(Scale::TypeMax) {
+                Ok(m) if a.dtype().type_max().is_some() => return Ok(m),
+                _ => return Err(e.at(path)),
+            },
+        },
     };
     array::at(a.to_mask(scale), path)
 }
@@ -259,6 +279,23 @@ pub fn save_npy<T: Element, S: Data<Elem = T>, D: Dimension>(
     array: &ArrayBase<S, D>,
 ) -> Result<()> {
     npy::write(path, array)
+}
+
+/// Writes an `(H, W)` image or an `(N, H, W)` stack (a video, a mask, coded images) as a greyscale TIFF
+/// in its own type, `u8`, `u16` or `f32`, one page per image; atomically (see [`tiff_stack::write_tiff`]).
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let p = dir.path().join("mask.tif");
+/// let m = ndarray::Array3::<u8>::from_shape_fn((4, 3, 3), |(t, y, x)| ((t + y + x) % 2) as u8);
+/// codedcam_io::save_tiff(&p, &m).unwrap();
+/// assert_eq!(codedcam_io::load_mask(&p, None).unwrap(), m);
+/// ```
+pub fn save_tiff<T: tiff_stack::TiffSample, S: Data<Elem = T>, D: Dimension>(
+    path: impl AsRef<Path>,
+    array: &ArrayBase<S, D>,
+) -> Result<()> {
+    tiff_stack::write_tiff(path, array)
 }
 
 /// Writes a grey PNG of an image with values in [0, 1] (clipped), 8 or 16 bits; atomically.

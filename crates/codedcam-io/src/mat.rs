@@ -9,7 +9,13 @@
 //! MATLAB stores arrays column-major. A 2-D `(H, W)` variable is returned as `(H, W)` and a 3-D `(H, W, T)`
 //! variable as `(T, H, W)` (frame `t` is MATLAB's `A(:, :, t + 1)`); more than three dimensions, complex,
 //! sparse, cell, struct, char and object variables are listed by [`MatFile::variables`] but cannot be loaded.
-//! MATLAB v7.3 files (HDF5) are recognised and refused with a clear error.
+//!
+//! MATLAB v7.3 files (HDF5, what `save -v7.3` writes) are read by the same [`MatFile`], with the same
+//! layout, variable listing and limits, when the crate is built with the cargo feature `hdf5` (the
+//! `hdf5-metno` bindings to the system's HDF5 library, Debian's `libhdf5-dev`): MATLAB's `MATLAB_class`
+//! attributes give the class, `logical` included, and chunked, deflate-compressed datasets are read through
+//! HDF5's filters. Unlike v5, v7.3 stores every array in its class's own type. Without the feature a v7.3
+//! file is an [`crate::Error::Unsupported`] error naming the feature.
 //!
 //! The reader was written for this crate (with `flate2` for the zlib streams) rather than taken from the
 //! `matfile` crate: `matfile` 0.5 reads the benchmark files correctly, but it prints to stdout/stderr, it
@@ -194,21 +200,24 @@ struct Entry {
     body: Vec<u8>,
 }
 
-/// A parsed MATLAB v5 file: the list of its variables, each loadable by name.
+/// A parsed MATLAB file (v5, or v7.3 with the feature `hdf5`): the list of its variables, each loadable by
+/// name.
 ///
 /// ```
-/// let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/sci-benchmark/mat/drop.mat");
-/// # if !std::path::Path::new(p).exists() { return; }
+/// // Written by scipy.io.savemat: `video` is a MATLAB 5x4x3 (H, W, T) double array, `frame` a 5x4 one.
+/// let p = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mat/v5_double.mat");
 /// let m = codedcam_io::mat::MatFile::open(p).unwrap();
 /// let names: Vec<&str> = m.variables().iter().map(|v| v.name.as_str()).collect();
-/// assert_eq!(names, ["mask", "meas", "orig"]);
-/// let orig = m.load("orig").unwrap();
-/// assert_eq!((orig.dtype(), orig.shape()), (codedcam_io::DType::U8, &[40usize, 256, 256][..]));
+/// assert_eq!(names, ["video", "frame"]);
+/// let video = m.load("video").unwrap();
+/// assert_eq!((video.dtype(), video.shape()), (codedcam_io::DType::F64, &[3usize, 5, 4][..]));
 /// ```
 pub struct MatFile {
     path: PathBuf,
     big_endian: bool,
     entries: Vec<Entry>,
+    /// The open HDF5 file of a v7.3 file (whose entries then have empty bodies).
+    v73: Option<crate::mat73::Mat73>,
 }
 
 struct Cursor<'a> {
@@ -287,7 +296,7 @@ fn is_v73(head: &[u8], all: &[u8]) -> bool {
 }
 
 impl MatFile {
-    /// Reads and parses a MATLAB v5 file.
+    /// Reads and parses a MATLAB v5 file, or opens a v7.3 (HDF5) one (feature `hdf5`, see the module docs).
     ///
     /// ```
     /// let dir = tempfile::tempdir().unwrap();
@@ -309,6 +318,22 @@ impl MatFile {
                     limits::MAX_BYTES
                 ),
             ));
+        }
+        let head = read_head(path)?;
+        if crate::mat73::is_v73(&head) {
+            let (v73, vars) = crate::mat73::open(path, &head)?;
+            return Ok(MatFile {
+                path: path.to_path_buf(),
+                big_endian: false,
+                entries: vars
+                    .into_iter()
+                    .map(|info| Entry {
+                        info,
+                        body: Vec::new(),
+                    })
+                    .collect(),
+                v73: Some(v73),
+            });
         }
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, "cannot read", e))?;
         Self::parse(path, &bytes)
@@ -443,16 +468,16 @@ impl MatFile {
             path: path.to_path_buf(),
             big_endian: big,
             entries,
+            v73: None,
         })
     }
 
     /// The variables in the file, in file order.
     ///
     /// ```
-    /// let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/sci-benchmark/mat/drop.mat");
-    /// # if !std::path::Path::new(p).exists() { return; }
+    /// let p = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mat/v5_logical.mat");
     /// let m = codedcam_io::mat::MatFile::open(p).unwrap();
-    /// assert!(m.variables().iter().any(|v| v.name == "orig"));
+    /// assert!(m.variables().iter().all(|v| v.class == codedcam_io::mat::MatClass::Logical));
     /// ```
     pub fn variables(&self) -> Vec<&MatVariable> {
         self.entries.iter().map(|e| &e.info).collect()
@@ -480,11 +505,11 @@ impl MatFile {
     /// A missing name is an [`Error::Parameter`] listing the variables present.
     ///
     /// ```
-    /// let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/sci-benchmark/mat/drop.mat");
-    /// # if !std::path::Path::new(p).exists() { return; }
+    /// let p = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mat/v5_logical.mat");
     /// let m = codedcam_io::mat::MatFile::open(p).unwrap();
-    /// let mask = m.load("mask").unwrap().to_mask(codedcam_io::Scale::Raw).unwrap();
-    /// assert_eq!(mask.dim(), (8, 256, 256));
+    /// let mask = m.load("video").unwrap().to_mask(codedcam_io::Scale::Raw).unwrap();
+    /// assert_eq!(mask.dim(), (3, 5, 4));
+    /// assert!(m.load("nothing").is_err());
     /// ```
     pub fn load(&self, name: &str) -> Result<Array> {
         let Some(e) = self.entries.iter().find(|e| e.info.name == name) else {
@@ -493,8 +518,23 @@ impl MatFile {
                 format!("no variable '{name}'; the file holds: {}", self.listing()),
             ));
         };
-        decode_entry(&self.path, e, self.big_endian)
+        check_loadable(&self.path, &e.info)?;
+        match &self.v73 {
+            Some(h5) => h5.load(&self.path, &e.info),
+            None => decode_entry(&self.path, e, self.big_endian),
+        }
     }
+}
+
+/// The first 520 bytes of a file (fewer if it is shorter): enough to tell v5 from v7.3.
+fn read_head(path: &Path) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, "cannot open", e))?;
+    let mut head = Vec::with_capacity(520);
+    f.take(520)
+        .read_to_end(&mut head)
+        .map_err(|e| Error::io(path, "cannot read", e))?;
+    Ok(head)
 }
 
 /// Inflates a zlib stream completely, refusing output beyond the size limit and streams that end early.
@@ -650,8 +690,8 @@ fn parse_info(path: &Path, body: &[u8], big: bool, offset: usize) -> Result<MatV
     })
 }
 
-fn decode_entry(path: &Path, e: &Entry, big: bool) -> Result<Array> {
-    let info = &e.info;
+/// What every loadable variable is, v5 or v7.3: numeric or logical, real, at most 3-D.
+fn check_loadable(path: &Path, info: &MatVariable) -> Result<()> {
     let name = &info.name;
     if !info.class.is_numeric() {
         return Err(unsupported(
@@ -678,6 +718,12 @@ fn decode_entry(path: &Path, e: &Entry, big: bool) -> Result<Array> {
             ),
         ));
     }
+    Ok(())
+}
+
+fn decode_entry(path: &Path, e: &Entry, big: bool) -> Result<Array> {
+    let info = &e.info;
+    let name = &info.name;
     let dims64: Vec<u64> = info.dims.iter().map(|&d| d as u64).collect();
     let count = limits::check_shape(path, &dims64, 8)?;
     // Skip flags, dimensions and name again.
@@ -853,7 +899,7 @@ fn wrap_opt<T: Element>(
 
 /// Turns an array of reversed (row-major view of column-major) shape into the library's layout:
 /// `(W, H)` -> `(H, W)`, `(T, W, H)` -> `(T, H, W)`, in standard layout.
-fn to_row_major(a: Array) -> Array {
+pub(crate) fn to_row_major(a: Array) -> Array {
     crate::array::each!(a, x => {
         let n = x.ndim();
         let perm: Vec<usize> = match n {

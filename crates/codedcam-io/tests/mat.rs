@@ -14,6 +14,7 @@ fn u8_of(a: Array) -> ArrayD<u8> {
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn scenes_agree_with_npy_exactly() {
     let Some(d) = bench_data() else { return };
     for scene in ["drop", "runner"] {
@@ -60,6 +61,7 @@ fn scenes_agree_with_npy_exactly() {
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn float_mask_and_shifted_mask() {
     let Some(d) = bench_data() else { return };
     let p = d.join("mat/mask_random_float.mat");
@@ -94,6 +96,7 @@ fn float_mask_and_shifted_mask() {
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn real_measurements_load_as_u8() {
     let Some(d) = bench_data() else { return };
     let hand = codedcam_io::load_array(d.join("real/meas_hand_cr_10.mat"), None).unwrap();
@@ -117,6 +120,7 @@ fn real_measurements_load_as_u8() {
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn variable_selection_and_listing() {
     let Some(d) = bench_data() else { return };
     let p = d.join("mat/drop.mat");
@@ -135,6 +139,7 @@ fn variable_selection_and_listing() {
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn truncated_and_corrupt_files() {
     let Some(d) = bench_data() else { return };
     let dir = tempfile::tempdir().unwrap();
@@ -190,10 +195,12 @@ fn garbage_and_v73_files() {
     let q = dir.path().join("v73.mat");
     std::fs::write(&q, &v73).unwrap();
     let e = codedcam_io::load_video(&q, None).unwrap_err();
-    assert_err(&e, ErrorKind::Unsupported, &q);
-    assert!(
-        e.to_string()
-            .contains("MATLAB v7.3 (HDF5) files are not supported; save with -v7"),
-        "{e}"
-    );
+    if cfg!(feature = "hdf5") {
+        // Read as HDF5, whose superblock is all zeros: corrupt.
+        assert_err(&e, ErrorKind::Decoding, &q);
+        assert!(e.to_string().contains("v7.3"), "{e}");
+    } else {
+        assert_err(&e, ErrorKind::Unsupported, &q);
+        assert!(e.to_string().contains("feature `hdf5`"), "{e}");
+    }
 }
