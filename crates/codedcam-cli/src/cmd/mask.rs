@@ -63,14 +63,14 @@ pub struct GenerateArgs {
     width: usize,
     #[command(flatten)]
     shutter: ShutterArgs,
-    /// Output mask file (.npy, u8 0/1, shape (T, H, W))
+    /// Output mask file, u8 0/1, shape (T, H, W): .npy, or .tif/.tiff (a stack of T pages)
     #[arg(short, long, value_name = "MASK.npy")]
     output: PathBuf,
 }
 
 #[derive(Debug, Args)]
 pub struct CheckArgs {
-    /// Mask file (.npy, .mat with --var, or a folder of PNG frames)
+    /// Mask file (.npy, .tif, .mat with --var, or a folder of PNG frames)
     #[arg(value_name = "MASK")]
     mask: PathBuf,
     /// Variable name inside a .mat file
@@ -94,8 +94,12 @@ pub fn run(cmd: MaskCommand) -> Result<ExitCode> {
             let mask = spec
                 .generate(a.height, a.width, a.shutter.seed)
                 .with_context(|| format!("generating a {} mask", a.kind))?;
-            codedcam_io::save_npy(&a.output, &mask)
-                .with_context(|| format!("writing {}", a.output.display()))?;
+            if super::is_tiff(&a.output) {
+                codedcam_io::save_tiff(&a.output, &mask)
+            } else {
+                codedcam_io::save_npy(&a.output, &mask)
+            }
+            .with_context(|| format!("writing {}", a.output.display()))?;
             Ok(ExitCode::SUCCESS)
         }
         MaskCommand::Check(a) => {

@@ -23,8 +23,8 @@ use std::process::ExitCode;
 ///
 /// Conventions: videos and masks are (T, H, W) arrays, T sub-frames of H x W pixels; video values are in
 /// [0, 1]; a coded image is the plain sum over the open sub-frames (a fully open white pixel reads T).
-/// Inputs may be .npy files, folders of PNG frames, MATLAB v5 .mat files (with --var) or, for videos, a
-/// built-in scene written scene:NAME or scene:NAME:TxHxW (names: translate, rotate, zoom, occlusion,
+/// Inputs may be .npy files, folders of PNG frames, TIFF stacks, MATLAB .mat files (v5; v7.3 with the
+/// `hdf5` feature; --var names a variable) or, for videos, a built-in scene written scene:NAME or scene:NAME:TxHxW (names: translate, rotate, zoom, occlusion,
 /// deform, mix).
 #[derive(Debug, Parser)]
 #[command(name = "codedcam", version, about, long_about)]
@@ -90,7 +90,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
     }
 }
 
-/// Writes a video to `path` by its extension: `.npy`, `.gif`, or a folder of PNG frames otherwise.
+/// Writes a video to `path` by its extension: `.npy`, `.tif`/`.tiff` (f32 stack), `.gif`, or a folder of PNG
+/// frames otherwise.
 pub(crate) fn save_video(path: &std::path::Path, video: ndarray::ArrayView3<f32>) -> Result<()> {
     use anyhow::Context;
     let ext = path
@@ -99,10 +100,18 @@ pub(crate) fn save_video(path: &std::path::Path, video: ndarray::ArrayView3<f32>
         .map(str::to_ascii_lowercase);
     match ext.as_deref() {
         Some("npy") => codedcam_io::save_npy(path, &video),
+        Some("tif" | "tiff") => codedcam_io::save_tiff(path, &video),
         Some("gif") => codedcam_io::save_gif(path, &[video], 8),
         _ => codedcam_io::save_png_frames(path, video, codedcam_io::BitDepth::Eight),
     }
     .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Whether a path names a TIFF file (`.tif`, `.tiff`, any case).
+pub(crate) fn is_tiff(path: &std::path::Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("tif") || e.eq_ignore_ascii_case("tiff"))
 }
 
 /// Writes a text file atomically (temporary file, then rename).

@@ -120,7 +120,7 @@ pub struct ReconstructArgs {
     /// Hide the progress bar
     #[arg(long, short)]
     quiet: bool,
-    /// Output video (.npy, (T, H, W) f32)
+    /// Output video, (T, H, W) f32: .npy, or .tif/.tiff (a stack of T float pages)
     #[arg(short, long, value_name = "OUT.npy")]
     output: PathBuf,
     /// Also write the frames as 8-bit PNGs into this folder
@@ -303,8 +303,12 @@ fn warn_never_open(op: &codedcam::sensing::CodedExposure) {
 }
 
 fn write_outputs(a: &ReconstructArgs, video: &Video) -> Result<()> {
-    codedcam_io::save_npy(&a.output, video)
-        .with_context(|| format!("writing {} (-o)", a.output.display()))?;
+    if super::is_tiff(&a.output) {
+        codedcam_io::save_tiff(&a.output, video)
+    } else {
+        codedcam_io::save_npy(&a.output, video)
+    }
+    .with_context(|| format!("writing {} (-o)", a.output.display()))?;
     if let Some(dir) = &a.png_dir {
         let shown = video.mapv(|v| v.clamp(0.0, 1.0));
         codedcam_io::save_png_frames(dir, shown.view(), codedcam_io::BitDepth::Eight)

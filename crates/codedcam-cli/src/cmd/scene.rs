@@ -20,7 +20,7 @@ pub struct SceneArgs {
     /// Random seed of the scene's content
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed: u64,
-    /// Output: .npy (T, H, W) f32, .gif, or a folder of 8-bit PNG frames
+    /// Output: .npy (T, H, W) f32, .tif (f32 stack), .gif, or a folder of 8-bit PNG frames
     #[arg(short, long, value_name = "OUT")]
     output: PathBuf,
 }

@@ -55,8 +55,8 @@ impl SensorArgs {
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// The high-speed video: .npy (T, H, W), a folder of PNG frames, a .mat file (with --var), or
-    /// scene:NAME[:TxHxW]
+    /// The high-speed video: .npy (T, H, W), a folder of PNG frames, a TIFF stack, a .mat file (with
+    /// --var), a video file (mp4, avi, mov, ...; built with the `ffmpeg` feature) or scene:NAME[:TxHxW]
     #[arg(value_name = "VIDEO")]
     video: String,
     /// Variable name inside a .mat file
