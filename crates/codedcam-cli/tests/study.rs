@@ -273,6 +273,7 @@ fn bad_names_configs_and_short_videos_are_clean_errors_that_keep_earlier_results
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn shared_benchmark_videos_run_under_their_folder_names() {
     let root = std::env::var("CODEDCAM_SHARED")
         .map(std::path::PathBuf::from)

@@ -6,15 +6,18 @@ use codedcam_io::{Array, ErrorKind};
 use common::assert_err;
 use std::process::Command;
 
+/// The tests make their clips with the `ffmpeg` command: with the feature on, its absence is a failure (it
+/// was a silent skip, which counted as a pass), saying what to install.
 fn have_ffmpeg() -> bool {
     let ok = Command::new("ffmpeg")
         .arg("-version")
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
-    if !ok {
-        println!("skipped: the ffmpeg command is not installed");
-    }
+    assert!(
+        ok,
+        "the ffmpeg feature's tests need the ffmpeg command: apt-get install ffmpeg (with the -dev libraries)"
+    );
     ok
 }
 

@@ -212,6 +212,7 @@ fn quant4(frame: &Array2<u8>) -> Array2<f32> {
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn real_drop_frames_match_skimage_and_numpy() {
     let path = shared_dir().join("data/sci-benchmark/drop/orig.npy");
     if !path.exists() {

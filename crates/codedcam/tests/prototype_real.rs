@@ -41,6 +41,7 @@ fn frames(file: &str) -> Vec<Array2<u8>> {
 }
 
 #[test]
+#[ignore = "needs ../shared/data"]
 fn real_captures_load_and_normalise() {
     for (file, count) in [
         ("meas_hand_cr_10.mat", 4),

@@ -87,6 +87,7 @@ fn skip_note() {
 /// The published protocol (the first coded image of each scene): both scenes within 0.5 dB of the published
 /// figures with the default parameters (measured: drop 35.08 dB, runner 29.92 dB).
 #[test]
+#[ignore = "needs ../shared/data"]
 fn gap_tv_reaches_the_published_figures_on_their_protocol() {
     let p = GapTvParams::default();
     for (scene, published) in PUBLISHED {
@@ -108,6 +109,7 @@ fn gap_tv_reaches_the_published_figures_on_their_protocol() {
 /// All five coded images (40 frames): drop stays within 0.5 dB of the published figure (34.53 dB); runner's
 /// later coded images are harder (28.9–29.9 dB, mean 29.51 dB), so it is held to a regression bound.
 #[test]
+#[ignore = "needs ../shared/data"]
 fn gap_tv_on_all_coded_images_of_the_shared_benchmark() {
     let p = GapTvParams::default();
     for (scene, bound) in [("drop", 34.0), ("runner", 29.4)] {
