@@ -5,6 +5,7 @@
 mod cmd;
 mod dictfile;
 mod input;
+mod progress;
 
 use clap::Parser;
 use std::process::ExitCode;

@@ -202,7 +202,7 @@ fn simulate_reads_a_video_file() {
             "-i",
             "testsrc=size=64x48:rate=30",
             "-frames:v",
-            "20",
+            "50",
         ])
         .args(["-pix_fmt", "yuv420p"])
         .arg(&clip)
@@ -222,26 +222,25 @@ fn simulate_reads_a_video_file() {
     assert!(st.success());
     let grey = std::fs::read(&raw).unwrap();
     let sim = dir.path().join("sim");
+    // Exactly the README's line.
     ok(&codedcam(&[
         "simulate",
         p(&clip),
         "--shutter",
         "pixel-bump",
-        "--frames",
-        "9",
-        "--start",
-        "4",
         "--bump",
         "3",
-        "--patch",
-        "4",
+        "--frames",
+        "18",
+        "--start",
+        "30",
         "-o",
         p(&sim),
     ]));
     let truth = npy_f32(&sim.join("truth.npy"));
-    assert_eq!(truth.shape(), &[9, 48, 64]);
+    assert_eq!(truth.shape(), &[18, 48, 64]);
     let frame = 48 * 64;
-    let want: Vec<f32> = grey[4 * frame..13 * frame]
+    let want: Vec<f32> = grey[30 * frame..48 * frame]
         .iter()
         .map(|&v| v as f32 / 255.0)
         .collect();

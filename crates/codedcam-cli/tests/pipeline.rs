@@ -120,26 +120,103 @@ fn train_resumed_after_an_interruption_equals_an_uninterrupted_run() {
     let run = |args: Vec<String>| codedcam(&args.iter().map(|s| s.as_str()).collect::<Vec<_>>());
     let full = dir.path().join("full.npy");
     ok(&run(common(&full, "4")));
-    // "Interrupted" after 2 iterations, then resumed to 4 from the checkpoint.
+    // A successful run removes its checkpoint and record (unless --keep-checkpoint).
+    assert!(!dir.path().join("full.checkpoint.npy").exists());
+    assert!(!dir.path().join("full.checkpoint.npy.json").exists());
+    // "Interrupted" after 2 iterations (the checkpoint kept, as an interruption leaves it), then resumed to 4.
     let part = dir.path().join("part.npy");
-    ok(&run(common(&part, "2")));
+    let mut first = common(&part, "2");
+    first.push("--keep-checkpoint".into());
+    ok(&run(first));
+    let ckpt_json = dir.path().join("part.checkpoint.npy.json");
+    assert!(ckpt_json.is_file());
+    // Other parameters than the checkpoint's.
+    let mut other = common(&part, "4");
+    other[9] = "41".into(); // --atoms
+    other.push("--resume".into());
+    assert_error(&run(other), &["other inputs or parameters"]);
     let mut resume = common(&part, "4");
-    resume.push("--resume".into());
+    resume.extend(["--resume".into(), "--keep-checkpoint".into()]);
     ok(&run(resume));
     assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&part).unwrap());
 
     // A corrupt checkpoint record is an error, not a panic.
-    let ckpt_json = dir.path().join("part.checkpoint.npy.json");
     assert!(ckpt_json.is_file());
     std::fs::write(&ckpt_json, b"{ not json").unwrap();
     let mut resume = common(&part, "5");
     resume.push("--resume".into());
     assert_error(&run(resume), &["corrupt"]);
-    // Other parameters than the checkpoint's.
-    let mut other = common(&full, "5");
-    other[9] = "41".into(); // --atoms
-    other.push("--resume".into());
-    assert_error(&run(other), &["--resume"]);
+}
+
+#[test]
+fn train_without_a_terminal_reports_progress_as_plain_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d.npy");
+    // stderr is a pipe here, as in a log file or CI: indicatif would draw nothing.
+    let o = codedcam(&[
+        "train",
+        "scene:mix:8x24x24:2",
+        "--patch",
+        "4",
+        "--frames",
+        "4",
+        "--atoms",
+        "20",
+        "--sparsity",
+        "2",
+        "--samples",
+        "500",
+        "--iterations",
+        "5",
+        "-o",
+        p(&out),
+    ]);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("K-SVD: ")).collect();
+    assert!(
+        lines.len() >= 5,
+        "one line per iteration here (each is 20 %): {err}"
+    );
+    assert!(
+        lines[0].starts_with("K-SVD: 1/5 iterations, RMS error "),
+        "{err}"
+    );
+    assert!(
+        lines.last().unwrap().starts_with("K-SVD: 5/5 iterations"),
+        "{err}"
+    );
+    assert_eq!(
+        lines.len(),
+        5,
+        "one line per iteration, the last not repeated: {err}"
+    );
+    assert!(
+        !err.contains('\r') && !err.contains('\u{1b}'),
+        "no terminal control: {err}"
+    );
+    // -q: nothing.
+    let o = codedcam(&[
+        "train",
+        "scene:mix:8x24x24:2",
+        "--patch",
+        "4",
+        "--frames",
+        "4",
+        "--atoms",
+        "20",
+        "--sparsity",
+        "2",
+        "--samples",
+        "500",
+        "--iterations",
+        "2",
+        "-q",
+        "-o",
+        p(&out),
+    ]);
+    ok(&o);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("K-SVD"));
 }
 
 #[test]

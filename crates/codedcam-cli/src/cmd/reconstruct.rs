@@ -4,7 +4,6 @@ use clap::{Args, ValueEnum};
 use codedcam::solve::method::{self, Solver, SolverInfo, SolverOptions, SolverProgress};
 use codedcam::solve::patch_sparse::PatchSparseParams;
 use codedcam::video::{fmt_shape, Video};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -144,21 +143,14 @@ fn load_coded(a: &ReconstructArgs) -> Result<ndarray::Array2<f32>> {
     })
 }
 
-fn progress_bar(quiet: bool, total: u64, what: &str) -> ProgressBar {
-    let bar = if quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(total)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, ETA {eta})",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    bar.set_prefix(what.to_string());
-    bar
+fn progress_bar(quiet: bool, total: u64, what: &str) -> crate::progress::Progress {
+    crate::progress::Progress::new(
+        quiet,
+        total,
+        what,
+        "",
+        "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, ETA {eta})",
+    )
 }
 
 /// A raw capture normalised by a calibration folder's dark and flat frames.
@@ -231,10 +223,10 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
     let bar = progress_bar(a.quiet, 0, solver_label(solver));
     let observer = |p: SolverProgress| {
         bar.set_length(p.total as u64);
-        bar.set_position(p.done as u64);
         if solver == Solver::P2c2 {
-            bar.set_message(p.stage);
+            bar.set_message(p.stage.to_string());
         }
+        bar.set_position(p.done as u64);
     };
     let (estimate, info) = method::reconstruct(
         solver,

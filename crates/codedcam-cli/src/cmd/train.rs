@@ -3,7 +3,6 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use codedcam::dict::ksvd::{KsvdInit, KsvdState};
 use codedcam::dict::learn::{self, LearnSpec};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
@@ -60,9 +59,13 @@ pub struct TrainArgs {
     /// Random seed of sampling, initialisation and atom updates
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed: u64,
-    /// Checkpoint written after every iteration [default: OUTPUT with .checkpoint.npy]
+    /// Checkpoint written after every iteration, removed (with its .json record) once the dictionary is
+    /// written [default: OUTPUT with .checkpoint.npy]
     #[arg(long, value_name = "FILE")]
     checkpoint: Option<PathBuf>,
+    /// Keep the checkpoint after a successful run (e.g. to continue training later with more iterations)
+    #[arg(long)]
+    keep_checkpoint: bool,
     /// Continue from the checkpoint of an interrupted run with the same inputs and parameters
     #[arg(long)]
     resume: bool,
@@ -185,32 +188,26 @@ pub fn run(a: TrainArgs) -> Result<()> {
         .context("sampling training patches (VIDEO, --samples, --patch, --frames)")?;
     drop(videos);
 
-    let bar = if a.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(a.iterations as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} iterations, {msg} (ETA {eta})",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
+    let bar = crate::progress::Progress::new(
+        a.quiet,
+        a.iterations as u64,
+        "K-SVD",
+        "iterations",
+        "{prefix} [{bar:30}] {pos}/{len} iterations, {msg} (ETA {eta})",
     );
-    bar.set_prefix("K-SVD");
     if let Some(s) = &resume {
-        bar.set_position(s.iteration as u64);
         bar.set_message(format!("resumed at iteration {}", s.iteration));
+        bar.set_position(s.iteration as u64);
     }
     let mut failure: Option<anyhow::Error> = None;
     let state = learn::learn_from(data.view(), &spec, resume, |info, state| {
-        bar.set_position(info.iteration as u64);
         bar.set_message(format!(
             "RMS error {:.5}, {:.1} atoms/patch, {} atoms replaced",
             info.rms_error,
             info.mean_atoms,
             info.replaced_unused + info.replaced_cleanup
         ));
+        bar.set_position(info.iteration as u64);
         match save_checkpoint(&ckpt, &a, state, info.rms_error) {
             Ok(()) => ControlFlow::Continue(()),
             Err(e) => {
@@ -224,5 +221,19 @@ pub fn run(a: TrainArgs) -> Result<()> {
     if let Some(e) = failure {
         return Err(e.context("writing the checkpoint (--checkpoint)"));
     }
-    dictfile::save(&a.output, &state.dictionary)
+    dictfile::save(&a.output, &state.dictionary)?;
+    if !a.keep_checkpoint {
+        // The result is written: the checkpoint (as large as the dictionary) has served its purpose.
+        for f in [ckpt.clone(), sidecar(&ckpt)] {
+            match std::fs::remove_file(&f) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => eprintln!(
+                    "warning: could not remove the checkpoint {}: {e}",
+                    f.display()
+                ),
+            }
+        }
+    }
+    Ok(())
 }
