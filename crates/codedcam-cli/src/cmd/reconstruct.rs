@@ -4,7 +4,6 @@ use clap::{Args, ValueEnum};
 use codedcam::solve::method::{self, Solver, SolverInfo, SolverOptions, SolverProgress};
 use codedcam::solve::patch_sparse::PatchSparseParams;
 use codedcam::video::{fmt_shape, Video};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -148,7 +147,7 @@ pub struct ReconstructArgs {
     /// Hide the progress bar
     #[arg(long, short)]
     quiet: bool,
-    /// Output video (.npy, (T, H, W) f32)
+    /// Output video, (T, H, W) f32: .npy, or .tif/.tiff (a stack of T float pages)
     #[arg(short, long, value_name = "OUT.npy")]
     output: PathBuf,
     /// Also write the frames as 8-bit PNGs into this folder
@@ -172,21 +171,14 @@ fn load_coded(a: &ReconstructArgs) -> Result<ndarray::Array2<f32>> {
     })
 }
 
-fn progress_bar(quiet: bool, total: u64, what: &str) -> ProgressBar {
-    let bar = if quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(total)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, ETA {eta})",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    bar.set_prefix(what.to_string());
-    bar
+fn progress_bar(quiet: bool, total: u64, what: &str) -> crate::progress::Progress {
+    crate::progress::Progress::new(
+        quiet,
+        total,
+        what,
+        "",
+        "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, ETA {eta})",
+    )
 }
 
 /// A raw capture normalised by a calibration folder's dark and flat frames.
@@ -272,10 +264,10 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
     let bar = progress_bar(a.quiet, 0, solver_label(solver));
     let observer = |p: SolverProgress| {
         bar.set_length(p.total as u64);
-        bar.set_position(p.done as u64);
         if matches!(solver, Solver::P2c2 | Solver::Desci) {
-            bar.set_message(p.stage);
+            bar.set_message(p.stage.to_string());
         }
+        bar.set_position(p.done as u64);
     };
     let (estimate, info) = method::reconstruct(
         solver,
@@ -378,8 +370,12 @@ fn warn_never_open(op: &codedcam::sensing::CodedExposure) {
 }
 
 fn write_outputs(a: &ReconstructArgs, video: &Video) -> Result<()> {
-    codedcam_io::save_npy(&a.output, video)
-        .with_context(|| format!("writing {} (-o)", a.output.display()))?;
+    if super::is_tiff(&a.output) {
+        codedcam_io::save_tiff(&a.output, video)
+    } else {
+        codedcam_io::save_npy(&a.output, video)
+    }
+    .with_context(|| format!("writing {} (-o)", a.output.display()))?;
     if let Some(dir) = &a.png_dir {
         let shown = video.mapv(|v| v.clamp(0.0, 1.0));
         codedcam_io::save_png_frames(dir, shown.view(), codedcam_io::BitDepth::Eight)
