@@ -349,3 +349,60 @@ fn bad_settings_are_refused_before_any_work() {
     let e = reconstruct(Solver::GapTv3, &mask, y.view(), None, &o, None, None).unwrap_err();
     assert!(e.to_string().contains("temporal-weight"), "{e}");
 }
+
+fn shared_scene(scene: &str) -> Option<(Array3<f32>, ndarray::Array2<f32>, Array3<u8>)> {
+    let dir = match std::env::var_os("CODEDCAM_SHARED") {
+        Some(p) => std::path::PathBuf::from(p).join("data/sci-benchmark"),
+        None => std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/data/sci-benchmark"
+        )),
+    }
+    .join(scene);
+    let read = |name: &str| -> Option<(Vec<usize>, Vec<u8>, Vec<f32>)> {
+        let bytes = std::fs::read(dir.join(name)).ok()?;
+        let npy = npyz::NpyFile::new(&bytes[..]).ok()?;
+        let shape: Vec<usize> = npy.shape().iter().map(|&v| v as usize).collect();
+        if name == "meas.npy" {
+            Some((shape, vec![], npy.into_vec::<f32>().ok()?))
+        } else {
+            Some((shape, npy.into_vec::<u8>().ok()?, vec![]))
+        }
+    };
+    let (os, orig, _) = read("orig.npy")?;
+    let (ms, mask, _) = read("mask.npy")?;
+    let (cs, _, meas) = read("meas.npy")?;
+    // The first coded image and its 8 truth frames, cropped to the central 128 × 128 (the test's budget).
+    let (t, h, w) = (ms[0], ms[1], ms[2]);
+    assert_eq!((os[1], os[2], cs[1], cs[2]), (h, w, h, w));
+    let (y0, x0, n) = ((h - 128) / 2, (w - 128) / 2, 128);
+    let truth = Array3::from_shape_fn((t, n, n), |(k, y, x)| {
+        orig[(k * h + y0 + y) * w + x0 + x] as f32 / 255.0
+    });
+    let m = Array3::from_shape_fn((t, n, n), |(k, y, x)| mask[(k * h + y0 + y) * w + x0 + x]);
+    let coded = ndarray::Array2::from_shape_fn((n, n), |(y, x)| meas[(y0 + y) * w + x0 + x]);
+    Some((truth, coded, m))
+}
+
+/// Regression on the shared benchmark (the central 128 × 128 of the first coded image of drop and runner,
+/// shifting mask, T = 8): desci well above GAP-TV. The full-size figures are in the README
+/// (`benches/sci_benchmark.py`).
+#[test]
+#[ignore = "needs ../shared/data"]
+fn desci_regression_on_drop_and_runner() {
+    for (scene, floor) in [("drop", 40.0), ("runner", 34.0)] {
+        let Some((truth, coded, mask)) = shared_scene(scene) else {
+            println!("shared benchmark data not found: skipping");
+            return;
+        };
+        let mask = Mask::Binary(mask);
+        let o = SolverOptions::default();
+        let run = |s: Solver| {
+            let (v, _) = reconstruct(s, &mask, coded.view(), None, &o, None, None).unwrap();
+            psnr(truth.view(), v.view()).unwrap().mean
+        };
+        let (tv, lr) = (run(Solver::GapTv), run(Solver::Desci));
+        println!("{scene} (central 128 x 128, first coded image): GAP-TV {tv:.2} dB, desci {lr:.2} dB");
+        assert!(lr > tv + 4.0 && lr > floor, "{scene}: desci {lr:.2} dB vs GAP-TV {tv:.2} dB");
+    }
+}
