@@ -1,20 +1,62 @@
 //! The `codedcam` command-line tool: a thin layer that parses flags, calls the library and maps results to
-//! exit codes (0: success; 1: a check found a violation; 2: an error). Errors are printed once, here, with
-//! their full chain of causes.
+//! exit codes (0: success; 1: a check found a violation; 2: an error; 130 / 143: interrupted by SIGINT /
+//! SIGTERM). Errors are printed once, here, with their chain of causes (each cause once). A closed standard
+//! output (`codedcam eval a b | head -1`) ends the program quietly with exit code 0.
 
+mod budget;
 mod cmd;
 mod dictfile;
 mod input;
+mod out;
 
 use clap::Parser;
 use std::process::ExitCode;
 
+/// The error and its causes, each printed once: a cause whose text an earlier message already holds (an I/O
+/// error that its context quotes) is left out.
+fn report(e: &anyhow::Error) -> String {
+    let mut parts: Vec<String> = vec![];
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if text.is_empty() || parts.iter().any(|p| p.contains(&text)) {
+            continue;
+        }
+        parts.push(text);
+    }
+    parts.join(": ")
+}
+
+/// On SIGINT or SIGTERM: remove every temporary output (staged files, `.part` files and folders), then exit
+/// with 128 + the signal's number (130, 143), as a shell reports a process killed by it.
+fn handle_signals() {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+        return; // without handlers the default (terminate) applies
+    };
+    std::thread::spawn(move || {
+        if let Some(sig) = signals.forever().next() {
+            codedcam_io::atomic::remove_temporaries();
+            eprintln!("\ninterrupted: temporary outputs removed");
+            std::process::exit(128 + sig);
+        }
+    });
+}
+
 fn main() -> ExitCode {
     let cli = cmd::Cli::parse();
+    handle_signals();
     match cmd::run(cli) {
         Ok(code) => code,
+        Err(e) if out::is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", report(&e));
+            if report(&e).contains("memory budget") {
+                eprintln!(
+                    "hint: the memory budget is {}; a larger one can be set with --max-memory SIZE (e.g. \
+                     --max-memory 64G), at the risk of running out of memory",
+                    budget::origin()
+                );
+            }
             ExitCode::from(2)
         }
     }

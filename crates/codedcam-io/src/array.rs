@@ -63,6 +63,100 @@ pub mod limits {
         }
         Ok(n as usize)
     }
+
+    /// The memory budget in bytes; `u64::MAX` (the default) means none.
+    static BUDGET: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(u64::MAX);
+
+    /// Sets the process-wide memory budget that every reader checks its working set against (the stored
+    /// data, its decoded copies and the `f32` conversion) before it allocates; `u64::MAX` removes it. The
+    /// `codedcam` binary sets it from `--max-memory`.
+    ///
+    /// ```
+    /// use codedcam_io::limits;
+    /// limits::set_memory_budget(1 << 20);
+    /// assert_eq!(limits::memory_budget(), Some(1 << 20));
+    /// assert!(limits::check_memory("a.npy", "reading it", 2 << 20).is_err());
+    /// limits::set_memory_budget(u64::MAX);
+    /// assert_eq!(limits::memory_budget(), None);
+    /// ```
+    pub fn set_memory_budget(bytes: u64) {
+        BUDGET.store(bytes, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// The memory budget set by [`set_memory_budget`], if any.
+    ///
+    /// ```
+    /// // No budget unless one is set.
+    /// # codedcam_io::limits::set_memory_budget(u64::MAX);
+    /// assert_eq!(codedcam_io::limits::memory_budget(), None);
+    /// ```
+    pub fn memory_budget() -> Option<u64> {
+        match BUDGET.load(std::sync::atomic::Ordering::Relaxed) {
+            u64::MAX => None,
+            b => Some(b),
+        }
+    }
+
+    /// A byte count for messages: `"512 B"`, `"3.2 MiB"`, `"8.0 GiB"`.
+    ///
+    /// ```
+    /// assert_eq!(codedcam_io::limits::fmt_bytes(3 << 30), "3.0 GiB");
+    /// assert_eq!(codedcam_io::limits::fmt_bytes(100), "100 B");
+    /// ```
+    pub fn fmt_bytes(bytes: u128) -> String {
+        const UNITS: [&str; 6] = ["KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+        if bytes < 1024 {
+            return format!("{bytes} B");
+        }
+        let mut v = bytes as f64 / 1024.0;
+        let mut u = 0;
+        while v >= 1024.0 && u + 1 < UNITS.len() {
+            v /= 1024.0;
+            u += 1;
+        }
+        format!("{v:.1} {}", UNITS[u])
+    }
+
+    /// Checks that a working set of `bytes` (what `what` needs, estimated before allocating) fits the memory
+    /// budget; an [`crate::Error::Limits`] error giving the estimate and the budget otherwise.
+    ///
+    /// ```
+    /// use codedcam_io::limits;
+    /// limits::set_memory_budget(u64::MAX);
+    /// assert!(limits::check_memory("a.npy", "reading it", 1 << 40).is_ok()); // no budget set
+    /// ```
+    pub fn check_memory(path: impl AsRef<Path>, what: &str, bytes: u128) -> Result<()> {
+        match memory_budget() {
+            Some(b) if bytes > b as u128 => Err(limits(
+                path.as_ref(),
+                format!(
+                    "{what} needs about {} of memory, more than the memory budget of {}",
+                    fmt_bytes(bytes),
+                    fmt_bytes(b as u128)
+                ),
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// A zeroed byte buffer of `n` bytes, allocated fallibly: an [`crate::Error::Limits`] error instead of an
+    /// abort when the allocator refuses.
+    ///
+    /// ```
+    /// assert_eq!(codedcam_io::limits::try_zeroed("a.npy", 4).unwrap(), vec![0u8; 4]);
+    /// assert!(codedcam_io::limits::try_zeroed("a.npy", usize::MAX).is_err());
+    /// ```
+    pub fn try_zeroed(path: impl AsRef<Path>, n: usize) -> Result<Vec<u8>> {
+        let mut v: Vec<u8> = Vec::new();
+        v.try_reserve_exact(n).map_err(|_| {
+            limits(
+                path.as_ref(),
+                format!("cannot allocate {} (out of memory)", fmt_bytes(n as u128)),
+            )
+        })?;
+        v.resize(n, 0);
+        Ok(v)
+    }
 }
 
 /// The element type of an [`Array`], as stored in the file.

@@ -64,6 +64,11 @@ pub fn load_video_spec(spec: &str, var: Option<&str>) -> Result<Video> {
                 bad("expected scene:NAME:TxHxW:SEED with an integer seed".to_string())
             })?,
         };
+        // The scene and its rendering buffers, f32.
+        let bytes = [t, h, w]
+            .iter()
+            .fold(12u128, |acc, &d| acc.saturating_mul(d as u128));
+        crate::limits::check_memory(spec, &format!("rendering a {t}x{h}x{w} scene"), bytes)?;
         return scene::render(kind, seed, t, h, w).map_err(|e| bad(e.to_string()));
     }
     let v = crate::load_video(spec, var)?;

@@ -102,7 +102,22 @@ enum Want {
     Rank(usize),
 }
 
-fn read_any(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, Format)> {
+/// Refuses an input that is not a regular file (or, for a PNG folder, a folder): a device such as
+/// `/dev/zero`, a pipe or a socket, also behind a symbolic link, would be read without end.
+pub(crate) fn require_regular(path: &Path) -> Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() || m.is_dir() => Ok(()),
+        Ok(_) => Err(unsupported(
+            path,
+            "not a regular file (a device, a pipe or a socket, perhaps behind a symbolic link); inputs must be \
+             regular files or folders of PNG frames",
+        )),
+        Err(e) => Err(Error::io(path, "cannot open", e)),
+    }
+}
+
+/// Reads a file as an [`Array`]; the flag says whether it stores booleans (npy `|b1`, MATLAB logical).
+fn read_any(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, Format, bool)> {
     let format = Format::of(path).ok_or_else(|| {
         if !path.exists() {
             Error::io(path, "cannot open", std::io::Error::from(std::io::ErrorKind::NotFound))
@@ -120,14 +135,24 @@ fn read_any(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, Format
             "a variable name applies only to .mat files",
         ));
     }
+    require_regular(path)?;
+    let mut logical = false;
     let a = match format {
         Format::PngFolder => png_frames::read_frames(path)?,
         Format::Png => png_frames::read_png(path)?,
-        Format::Npy => npy::read(path)?,
-        Format::Mat => read_mat(path, var, want)?,
+        Format::Npy => {
+            let (a, is_bool) = npy::read_typed(path)?;
+            logical = is_bool;
+            a
+        }
+        Format::Mat => {
+            let (a, is_logical) = read_mat(path, var, want)?;
+            logical = is_logical;
+            a
+        }
         Format::Video => read_video_file(path)?,
     };
-    Ok((a, format))
+    Ok((a, format, logical))
 }
 
 #[cfg(feature = "ffmpeg")]
@@ -144,10 +169,15 @@ fn read_video_file(path: &Path) -> Result<Array> {
     ))
 }
 
-fn read_mat(path: &Path, var: Option<&str>, want: Want) -> Result<Array> {
+fn read_mat(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, bool)> {
     let m = mat::MatFile::open(path)?;
+    let logical = |name: &str| {
+        m.variables()
+            .iter()
+            .any(|v| v.name == name && v.class == mat::MatClass::Logical)
+    };
     if let Some(name) = var {
-        return m.load(name);
+        return Ok((m.load(name)?, logical(name)));
     }
     let vars = m.variables();
     let numeric: Vec<_> = vars.iter().filter(|v| v.class.is_numeric()).collect();
@@ -163,8 +193,23 @@ fn read_mat(path: &Path, var: Option<&str>, want: Want) -> Result<Array> {
     } else {
         None
     };
+    if vars.is_empty() {
+        return Err(parameter(
+            m.path(),
+            "the file holds no variables; expected a numeric array (a video, mask or coded image)",
+        ));
+    }
+    if numeric.is_empty() {
+        return Err(parameter(
+            m.path(),
+            format!(
+                "the file holds no numeric variable (only numeric and logical arrays can be read); it holds: {}",
+                m.listing()
+            ),
+        ));
+    }
     match chosen {
-        Some(name) => m.load(&name),
+        Some(name) => Ok((m.load(&name)?, logical(&name))),
         None => Err(parameter(
             m.path(),
             format!(
@@ -187,23 +232,44 @@ fn read_mat(path: &Path, var: Option<&str>, want: Want) -> Result<Array> {
 /// assert_eq!((a.dtype(), a.shape()), (codedcam_io::DType::U8, &[2usize, 3, 3][..]));
 /// ```
 pub fn load_array(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array> {
-    read_any(path.as_ref(), var, Want::Any).map(|(a, _)| a)
+    read_any(path.as_ref(), var, Want::Any).map(|(a, _, _)| a)
 }
 
-/// Loads a video `(T, H, W)` in `f32`: integer data divided by its type's maximum (u8 by 255, u16 by 65535),
-/// float data as it is (expected in [0, 1]); NaN or infinity is an error naming the file and the index.
+/// Loads a video `(T, H, W)` in `f32`. The rule by stored type: 8- and 16-bit integers are divided by their
+/// type's maximum (u8 by 255, u16 by 65535, i8 by 127, i16 by 32767); booleans (npy `|b1`, MATLAB
+/// `logical`) read as 0 and 1; float data as it is (expected in [0, 1]); 32- and 64-bit integers are refused
+/// (an [`Error::Unsupported`] saying how to convert them), since no scale fits them all and dividing by the
+/// type's maximum reads them as black. NaN or infinity is an error naming the file and the index.
 /// The file must hold a 3-D array; a 2-D one is an error saying so. In a `.mat` file holding several
 /// variables, `var` names the one to read unless exactly one of them is 3-D.
 ///
 /// ```
 /// let dir = tempfile::tempdir().unwrap();
+/// let q = dir.path().join("big.npy");
+/// codedcam_io::save_npy(&q, &ndarray::Array3::<i64>::from_elem((2, 2, 2), 7)).unwrap();
+/// assert!(codedcam_io::load_video(&q, None).unwrap_err().to_string().contains("float32"));
 /// let p = dir.path().join("v.npy");
 /// codedcam_io::save_npy(&p, &ndarray::Array3::<u8>::from_elem((2, 2, 2), 51)).unwrap();
 /// assert_eq!(codedcam_io::load_video(&p, None).unwrap()[[0, 0, 0]], 0.2);
 /// ```
 pub fn load_video(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array3<f32>> {
     let path = path.as_ref();
-    let (a, _) = read_any(path, var, Want::Rank(3))?;
+    let (a, _, logical) = read_any(path, var, Want::Rank(3))?;
+    if logical {
+        // Booleans are dark (false, 0) and white (true, 1).
+        return array::at(a.to_video(Scale::Raw), path);
+    }
+    if matches!(a.dtype(), DType::U32 | DType::U64 | DType::I32 | DType::I64) {
+        return Err(unsupported(
+            path,
+            format!(
+                "a video of {} values is not read: no scale fits every such file (dividing by the type's \
+                 maximum would read it as black). Convert it to float32 in [0, 1] (numpy: \
+                 (v / v.max()).astype('float32')) or to uint8 / uint16 (divided by 255 / 65535 on reading)",
+                a.dtype()
+            ),
+        ));
+    }
     array::at(a.to_video(Scale::TypeMax), path)
 }
 
@@ -220,7 +286,7 @@ pub fn load_video(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array3<f3
 /// ```
 pub fn load_mask(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array3<u8>> {
     let path = path.as_ref();
-    let (a, format) = read_any(path, var, Want::Rank(3))?;
+    let (a, format, _) = read_any(path, var, Want::Rank(3))?;
     let scale = match format {
         Format::PngFolder | Format::Png | Format::Video => Scale::TypeMax,
         Format::Npy | Format::Mat => Scale::Raw,
@@ -242,7 +308,7 @@ pub fn load_mask(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array3<u8>
 /// ```
 pub fn load_coded(path: impl AsRef<Path>, var: Option<&str>, scale: Scale) -> Result<Array2<f32>> {
     let path = path.as_ref();
-    let (a, _) = read_any(path, var, Want::Rank(2))?;
+    let (a, _, _) = read_any(path, var, Want::Rank(2))?;
     array::at(a.to_coded(scale), path)
 }
 

@@ -298,6 +298,7 @@ impl MatFile {
     /// ```
     pub fn open(path: impl AsRef<Path>) -> Result<MatFile> {
         let path = path.as_ref();
+        crate::require_regular(path)?;
         let len = std::fs::metadata(path)
             .map_err(|e| Error::io(path, "cannot open", e))?
             .len();
@@ -382,7 +383,7 @@ impl MatFile {
             let data = cur.take(n)?;
             match ty {
                 MI_COMPRESSED => {
-                    let inner = inflate(path, data, start, big)?;
+                    let mut inner = inflate(path, data, start, big)?;
                     let mut ic = Cursor {
                         path,
                         buf: &inner,
@@ -403,7 +404,12 @@ impl MatFile {
                             ),
                         ));
                     }
-                    let body = inner[ic.pos..ic.pos + ilen].to_vec();
+                    // The body in place (no copy of a large array).
+                    let pos = ic.pos;
+                    inner.truncate(pos + ilen);
+                    inner.drain(..pos);
+                    inner.shrink_to_fit();
+                    let body = inner;
                     let info = parse_info(path, &body, big, start)?;
                     // An unnamed array is MATLAB's subsystem data (class/function workspace), not a variable.
                     if !info.name.is_empty() {
@@ -488,9 +494,14 @@ impl MatFile {
     /// ```
     pub fn load(&self, name: &str) -> Result<Array> {
         let Some(e) = self.entries.iter().find(|e| e.info.name == name) else {
+            let holds = if self.entries.is_empty() {
+                "the file holds no variables".to_string()
+            } else {
+                format!("the file holds: {}", self.listing())
+            };
             return Err(parameter(
                 &self.path,
-                format!("no variable '{name}'; the file holds: {}", self.listing()),
+                format!("no variable '{name}'; {holds}"),
             ));
         };
         decode_entry(&self.path, e, self.big_endian)
@@ -527,6 +538,12 @@ fn inflate(path: &Path, data: &[u8], offset: usize, big: bool) -> Result<Vec<u8>
                     format!("compressed element at offset {offset} declares {declared} bytes, over the limit"),
                 ));
             }
+            // Inflating it and keeping it until it is decoded needs twice its size.
+            limits::check_memory(
+                path,
+                &format!("inflating the compressed element at offset {offset} ({declared} bytes)"),
+                declared as u128 * 2,
+            )?;
             cap = Some(declared);
         }
         if let Some(c) = cap {
@@ -546,7 +563,15 @@ fn inflate(path: &Path, data: &[u8], offset: usize, big: bool) -> Result<Vec<u8>
                 Some(c) => grow.min(c + 1 - out.len()).max(1),
                 None => grow,
             };
-            out.reserve(grow);
+            out.try_reserve(grow).map_err(|_| {
+                crate::error::limits(
+                    path,
+                    format!(
+                        "cannot allocate {} to inflate the compressed element at offset {offset} (out of memory)",
+                        limits::fmt_bytes((out.len() + grow) as u128)
+                    ),
+                )
+            })?;
         }
         let before_in = d.total_in();
         let before_out = d.total_out();
@@ -680,6 +705,19 @@ fn decode_entry(path: &Path, e: &Entry, big: bool) -> Result<Array> {
     }
     let dims64: Vec<u64> = info.dims.iter().map(|&d| d as u64).collect();
     let count = limits::check_shape(path, &dims64, 8)?;
+    // Decoding: the stored values widened (through f64 for converted classes), the class's array, its
+    // transposition to row-major and the f32 conversion every loader makes.
+    let class_size = match info.class {
+        MatClass::Double | MatClass::Int64 | MatClass::UInt64 => 8,
+        MatClass::Single | MatClass::Int32 | MatClass::UInt32 => 4,
+        MatClass::Int16 | MatClass::UInt16 => 2,
+        _ => 1,
+    };
+    limits::check_memory(
+        path,
+        &format!("reading variable '{name}' ({})", info.describe()),
+        count as u128 * (8 + 2 * class_size + 4),
+    )?;
     // Skip flags, dimensions and name again.
     let mut c = Cursor {
         path,

@@ -2,7 +2,8 @@
 //!
 //! Reading uses `npyz` to parse the header (dtype, shape, order) and then reads the raw data itself, so a
 //! truncated file or a hostile header is reported before anything large is allocated. Supported dtypes:
-//! `u1 u2 u4 u8 i1 i2 i4 i8 f4 f8` in either byte order, and `|b1` (bool, read as `u8` 0/1); C order only.
+//! `u1 u2 u4 u8 i1 i2 i4 i8 f4 f8` in either byte order, `|b1` (bool, read as `u8` 0/1) and `f2` (float16, as
+//! written by `codedcam dict pack`: widened exactly to `f32`); C order only.
 //!
 //! Writing produces exactly the bytes `numpy.save` (NumPy 2.x, format version 1.0) writes for the same
 //! array: little-endian, C order, the header padded with spaces to a multiple of 64 bytes after numpy's
@@ -31,7 +32,12 @@ const MAX_HEADER: usize = 1 << 20;
 /// assert_eq!(a, codedcam_io::Array::U16(ndarray::arr2(&[[1u16, 2], [3, 4]]).into_dyn()));
 /// ```
 pub fn read(path: impl AsRef<Path>) -> Result<Array> {
-    let path = path.as_ref();
+    read_typed(path.as_ref()).map(|(a, _)| a)
+}
+
+/// Reads a `.npy` file; the flag says whether it stores booleans (`|b1`, returned as `u8` 0/1).
+pub(crate) fn read_typed(path: &Path) -> Result<(Array, bool)> {
+    crate::require_regular(path)?;
     let mut f = File::open(path).map_err(|e| Error::io(path, "cannot open", e))?;
     let file_len = f
         .metadata()
@@ -97,6 +103,9 @@ pub fn read(path: impl AsRef<Path>) -> Result<Array> {
     })?;
 
     let (dtype, big, is_bool) = map_dtype(path, &header.dtype())?;
+    let is_half = is_float16(&header.dtype());
+    // Bytes per stored element (float16 is stored in 2 and read as f32).
+    let stored = if is_half { 2 } else { dtype.size() as u64 };
     if header.order() == Order::Fortran {
         return Err(unsupported(
             path,
@@ -105,7 +114,7 @@ pub fn read(path: impl AsRef<Path>) -> Result<Array> {
     }
     let shape: Vec<u64> = header.shape().to_vec();
     let count = limits::check_shape(path, &shape, dtype.size() as u64)?;
-    let need = count as u64 * dtype.size() as u64;
+    let need = count as u64 * stored;
     let have = file_len.saturating_sub(head.len() as u64);
     if have < need {
         return Err(decoding(
@@ -132,7 +141,19 @@ pub fn read(path: impl AsRef<Path>) -> Result<Array> {
             ),
         ));
     }
-    let mut raw = vec![0u8; need as usize];
+    // The working set of reading it: the bytes, their decoded copy (wider types) and the f32 conversion
+    // every loader makes.
+    let decoded = if stored > 1 {
+        count as u128 * dtype.size() as u128
+    } else {
+        0
+    };
+    limits::check_memory(
+        path,
+        "reading it",
+        need as u128 + decoded + count as u128 * 4,
+    )?;
+    let mut raw = limits::try_zeroed(path, need as usize)?;
     f.read_exact(&mut raw)
         .map_err(|e| Error::io(path, "cannot read the data", e))?;
     let dims: Vec<usize> = shape.iter().map(|&d| d as usize).collect();
@@ -147,6 +168,20 @@ pub fn read(path: impl AsRef<Path>) -> Result<Array> {
             ));
         }
     }
+    if is_half {
+        let v: Vec<f32> = raw
+            .chunks_exact(2)
+            .map(|c| {
+                let bits = if big {
+                    u16::from_be_bytes([c[0], c[1]])
+                } else {
+                    u16::from_le_bytes([c[0], c[1]])
+                };
+                half::f16::from_bits(bits).to_f32()
+            })
+            .collect();
+        return Ok((Array::F32(shaped(path, &dims, v)?), false));
+    }
     let arr = match dtype {
         DType::U8 => Array::U8(shaped(path, &dims, raw)?),
         DType::U16 => Array::U16(shaped(path, &dims, decode::<u16>(&raw, big))?),
@@ -159,7 +194,7 @@ pub fn read(path: impl AsRef<Path>) -> Result<Array> {
         DType::F32 => Array::F32(shaped(path, &dims, decode::<f32>(&raw, big))?),
         DType::F64 => Array::F64(shaped(path, &dims, decode::<f64>(&raw, big))?),
     };
-    Ok(arr)
+    Ok((arr, is_bool))
 }
 
 /// Writes an array as `.npy` (little-endian, C order, format 1.0), byte for byte as `numpy.save` would.
@@ -297,6 +332,11 @@ fn precheck_shape(path: &Path, text: &str) -> Result<()> {
     limits::check_shape(path, &dims, 1).map(|_| ())
 }
 
+/// Whether the dtype is float16 (`f2`), which is read as f32.
+fn is_float16(dt: &npyz::DType) -> bool {
+    matches!(dt, npyz::DType::Plain(ts) if ts.type_char() == TypeChar::Float && ts.size_field() == 2)
+}
+
 fn map_dtype(path: &Path, dt: &npyz::DType) -> Result<(DType, bool, bool)> {
     let ts = match dt {
         npyz::DType::Plain(ts) => ts,
@@ -323,19 +363,19 @@ fn map_dtype(path: &Path, dt: &npyz::DType) -> Result<(DType, bool, bool)> {
         (TypeChar::Int, 2) => DType::I16,
         (TypeChar::Int, 4) => DType::I32,
         (TypeChar::Int, 8) => DType::I64,
+        (TypeChar::Float, 2) => return Ok((DType::F32, big, false)),
         (TypeChar::Float, 4) => DType::F32,
         (TypeChar::Float, 8) => DType::F64,
         _ => {
             let name = match (ts.type_char(), size) {
                 (TypeChar::Complex, 8) => " (complex64)",
                 (TypeChar::Complex, 16) => " (complex128)",
-                (TypeChar::Float, 2) => " (float16)",
                 _ => "",
             };
             return Err(unsupported(
                 path,
                 format!(
-                    "dtype '{ts}'{name} is not supported; expected one of u1, u2, u4, u8, i1, i2, i4, i8, f4, f8, b1"
+                    "dtype '{ts}'{name} is not supported; expected one of u1, u2, u4, u8, i1, i2, i4, i8, f2, f4, f8, b1"
                 ),
             ));
         }

@@ -65,6 +65,7 @@ impl Frame {
 }
 
 fn decode_png(path: &Path) -> Result<Frame> {
+    crate::require_regular(path)?;
     let f = File::open(path).map_err(|e| Error::io(path, "cannot open", e))?;
     let mut dec = png::Decoder::new(BufReader::new(f));
     dec.set_transformations(png::Transformations::EXPAND);
@@ -86,7 +87,13 @@ fn decode_png(path: &Path) -> Result<Frame> {
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| crate::error::limits(path, "PNG image exceeds the size limit"))?;
-    let mut buf = vec![0u8; size];
+    // The decoded buffer and the frame made of it (at most f32 per pixel).
+    limits::check_memory(
+        path,
+        &format!("decoding this {w}x{h} PNG"),
+        size as u128 + h as u128 * w as u128 * 4,
+    )?;
+    let mut buf = limits::try_zeroed(path, size)?;
     let info = reader.next_frame(&mut buf).map_err(corrupt)?;
     let (w, h) = (info.width as usize, info.height as usize);
     let channels = match info.color_type {
@@ -239,6 +246,12 @@ pub fn read_frames(dir: impl AsRef<Path>) -> Result<Array> {
     let first = decode_png(first_path)?;
     let (h, w) = first.dim();
     limits::check_shape(dir, &[files.len() as u64, h as u64, w as u64], 4)?;
+    // Every frame (at most f32 each), the stacked video and its f32 conversion.
+    limits::check_memory(
+        dir,
+        &format!("reading {} frames of {w}x{h}", files.len()),
+        files.len() as u128 * h as u128 * w as u128 * 12,
+    )?;
     let mut frames = vec![first];
     for p in &files[1..] {
         let f = decode_png(p)?;

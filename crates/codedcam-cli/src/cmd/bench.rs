@@ -1,3 +1,4 @@
+use crate::out::outln;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use codedcam::dict::ksvd::{bench_iteration, random_patches};
@@ -7,8 +8,10 @@ use codedcam::solve::bench::{reconstruct_case, BenchCase, REFERENCE_PEAK_GFLOPS}
 pub enum BenchCommand {
     /// Time the per-patch OMP reconstruction: by default 450 x 300, T = 36, K = 10 000 random unit-norm atoms,
     /// M = 7, stride 1, 10 atoms per patch, a random single-bump mask (L = 4)
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Reconstruct(ReconstructBench),
     /// Time one K-SVD iteration: by default 100 000 random 7x7x9 patches, 1 000 atoms, sparsity 8
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Train(TrainBench),
 }
 
@@ -58,14 +61,19 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             } else {
                 BenchCase::paper()
             };
-            case.params.threads = a.threads;
+            case.params.threads = crate::budget::threads(a.threads)?;
             case.width = a.width.unwrap_or(case.width);
             case.height = a.height.unwrap_or(case.height);
             case.frames = a.frames.unwrap_or(case.frames);
             case.atoms = a.atoms.unwrap_or(case.atoms);
             case.bump = a.bump.unwrap_or(case.bump);
+            super::check_video_memory(
+                "the benchmark case (--frames / --height / --width)",
+                (case.frames, case.height, case.width),
+                8,
+            )?;
             let (r, info) = reconstruct_case(&case, None).context("running the benchmark case")?;
-            println!(
+            outln!(
                 "reconstruct {}x{} T={} K={} M={} L={} stride {} sparsity {} ({:?})",
                 case.width,
                 case.height,
@@ -76,17 +84,21 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 case.params.stride,
                 case.params.sparsity,
                 info.sensing
-            );
-            println!(
+            )?;
+            outln!(
                 "  {} patches in {:.2} s ({:.0} patches/s; set-up {:.2} s), {:.2} atoms/patch",
-                r.patches, r.seconds, r.patches_per_second, r.setup_seconds, r.mean_atoms
-            );
-            println!(
+                r.patches,
+                r.seconds,
+                r.patches_per_second,
+                r.setup_seconds,
+                r.mean_atoms
+            )?;
+            outln!(
                 "  correlations {:.3} TFLOP, {:.1} GFLOP/s = {:.1} % of {REFERENCE_PEAK_GFLOPS} GFLOP/s",
                 r.correlation_flops / 1e12,
                 r.gflops,
                 100.0 * r.fraction_of_peak
-            );
+            )?;
         }
         BenchCommand::Train(a) => {
             let (frames, default_atoms) = if a.large { (36, 10_000) } else { (9, 1000) };
@@ -96,10 +108,10 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             let info = bench_iteration(data.view(), frames, 7, atoms, 8, 7)
                 .context("running the benchmark")?;
             let t = info.timings;
-            println!(
+            outln!(
                 "K-SVD iteration: {patches} patches of 7x7x{frames}, {atoms} atoms, sparsity 8"
-            );
-            println!(
+            )?;
+            outln!(
                 "  total {:.2} s: Gram {:.2} s, coding {:.2} s, atom update {:.2} s, error {:.2} s, clean-up {:.2} s",
                 info.elapsed.as_secs_f64(),
                 t.gram.as_secs_f64(),
@@ -107,7 +119,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 t.atom_update.as_secs_f64(),
                 t.error.as_secs_f64(),
                 t.cleanup.as_secs_f64()
-            );
+            )?;
         }
     }
     Ok(())

@@ -1,6 +1,7 @@
 //! `codedcam calibrate`: geometric and photometric calibration of a modulator prototype from captures.
 
 use super::capture::{load_frame, load_stack, parse_xy, write_json};
+use crate::out::outln;
 use anyhow::{Context, Result};
 use codedcam::prototype::{
     calibrate, CalibrationCaptures, CalibrationParams, DotGrid, PhotometricParams,
@@ -112,12 +113,12 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     })
     .with_context(|| format!("writing the calibration folder {}", a.output.display()))?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        outln!("{}", serde_json::to_string_pretty(&summary)?)?;
     } else {
-        println!(
+        outln!(
             "homography residual {:.3} px RMS ({:.3} px max) over {} dots; {} sub-frames of effective mask, {} values clipped; vignetting corner/centre {:.3}",
             cal.geometry.rms_px, cal.geometry.max_px, cal.geometry.points, cal.effective_mask.dim().0, cal.clipped, cal.vignetting.corner_ratio
-        );
+        )?;
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `codedcam characterize`: field of view, light efficiency, slanted-edge MTF and vignetting (paper, Sec. 7.3).
 
 use super::capture::{load_frame, parse_pair, write_rgb_png};
+use crate::out::outln;
 use anyhow::{Context, Result};
 use codedcam::prototype::{
     field_of_view, light_efficiency, mtf_plot, slanted_edge_mtf, vignetting_map, MtfParams, Region,
@@ -11,12 +12,16 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, clap::Subcommand)]
 pub enum CharacterizeCommand {
     /// Field of view from the sensor size and the focal length (paper, Eq. 4: 2 atan(d / 2f)).
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Fov(FovArgs),
     /// Light efficiency of the modulator path from two flat-field captures, with and without it.
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     LightEfficiency(LightArgs),
     /// MTF by the slanted-edge method (ISO 12233 e-SFR): frequency in cycles per pixel, MTF50, MTF at Nyquist.
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Mtf(MtfArgs),
     /// Vignetting map and radial fall-off profile of a flat field.
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Vignetting(VignettingArgs),
 }
 
@@ -106,12 +111,14 @@ pub fn run(c: CharacterizeCommand) -> Result<()> {
             let f =
                 field_of_view(w, h, a.focal_length).context("--sensor-size / --focal-length")?;
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&f)?);
+                outln!("{}", serde_json::to_string_pretty(&f)?)?;
             } else {
-                println!(
+                outln!(
                     "field of view: {:.2} x {:.2} degrees ({:.2} diagonal)",
-                    f.horizontal_deg, f.vertical_deg, f.diagonal_deg
-                );
+                    f.horizontal_deg,
+                    f.vertical_deg,
+                    f.diagonal_deg
+                )?;
             }
         }
         CharacterizeCommand::LightEfficiency(a) => {
@@ -125,14 +132,14 @@ pub fn run(c: CharacterizeCommand) -> Result<()> {
             let e = light_efficiency(with.view(), without.view(), dark.as_ref().map(|d| d.view()))
                 .context("comparing --with and --without")?;
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&e)?);
+                outln!("{}", serde_json::to_string_pretty(&e)?)?;
             } else {
-                println!(
+                outln!(
                     "light efficiency: {:.2} % ({:.4} / {:.4} of full scale)",
                     100.0 * e.ratio,
                     e.with_mean,
                     e.without_mean
-                );
+                )?;
             }
         }
         CharacterizeCommand::Mtf(a) => mtf(a)?,
@@ -152,13 +159,13 @@ pub fn run(c: CharacterizeCommand) -> Result<()> {
                     .with_context(|| format!("writing --map {}", p.display()))?;
             }
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&v)?);
+                outln!("{}", serde_json::to_string_pretty(&v)?)?;
             } else {
-                println!(
+                outln!(
                     "vignetting: corners at {:.1} % of the centre, minimum {:.1} %",
                     100.0 * v.corner_ratio,
                     100.0 * v.min_ratio
-                );
+                )?;
             }
         }
     }
@@ -200,14 +207,14 @@ fn mtf(a: &MtfArgs) -> Result<()> {
                 .with_context(|| format!("--plot {}", path.display()))?;
         }
         if !a.json {
-            println!(
+            outln!(
                 "{what}: edge at {:.2} degrees, MTF50 {}, MTF at Nyquist {:.3}",
                 res.edge_angle_deg,
                 res.mtf50.map_or("above range".to_string(), |f| format!(
                     "{f:.3} cycles/pixel"
                 )),
                 res.mtf_nyquist
-            );
+            )?;
         }
         out.push(serde_json::json!({
             "region": r,
@@ -225,7 +232,7 @@ fn mtf(a: &MtfArgs) -> Result<()> {
         } else {
             serde_json::Value::Array(out)
         };
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?)?;
     }
     Ok(())
 }

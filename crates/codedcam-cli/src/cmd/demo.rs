@@ -1,5 +1,6 @@
 use super::reconstruct::OmpArgs;
 use super::simulate::SensorArgs;
+use crate::out::outln;
 use anyhow::{Context, Result};
 use clap::Args;
 use codedcam::scene::SceneKind;
@@ -46,7 +47,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .context("--frames / --size")?;
     codedcam_io::save_npy(dir.join("truth.npy"), &truth)?;
     super::save_video(&dir.join("truth.gif"), truth.view())?;
-    println!(
+    outln!(
         "scene '{}' ({} x {} x {}), bump L = {}, window M = {}; writing to {}",
         a.scene,
         a.frames,
@@ -55,11 +56,14 @@ pub fn run(a: DemoArgs) -> Result<()> {
         a.bump,
         a.patch,
         dir.display()
-    );
-    println!(
+    )?;
+    outln!(
         "{:<14} {:>7} {:>12} {:>12}",
-        "shutter", "light", "constraints", "coded mean"
-    );
+        "shutter",
+        "light",
+        "constraints",
+        "coded mean"
+    )?;
     let mut pixel_bump = None;
     for kind in ShutterKind::ALL {
         let spec = ShutterSpec {
@@ -100,13 +104,13 @@ pub fn run(a: DemoArgs) -> Result<()> {
             report.coverage.holds,
         ];
         let verdict = format!("{}/4 hold", holds.iter().filter(|&&h| h).count());
-        println!(
+        outln!(
             "{:<14} {:>6.1}% {:>12} {:>12.4}",
             kind.name(),
             100.0 * light,
             verdict,
             cap.coded.mean().unwrap_or(0.0)
-        );
+        )?;
         if kind == ShutterKind::PixelBump {
             pixel_bump = Some((op, cap.coded));
         }
@@ -129,10 +133,10 @@ fn reconstruct(
     let dir = &a.output;
     let dict = codedcam_io::builtin::dictionary(a.frames)
         .context("--frames: the demo's OMP uses a built-in dictionary")?;
-    println!(
+    outln!(
         "reconstructing the pixel-bump capture: OMP over the built-in {}-atom dictionary, and GAP-TV",
         dict.len()
-    );
+    )?;
     let params = a.omp.params(None);
     let (omp, info) = patch_sparse::reconstruct(op.mask(), coded.view(), &dict, &params, None)
         .context("reconstructing (OMP)")?;
@@ -142,24 +146,27 @@ fn reconstruct(
     let gap = gap.mapv(|v| v.clamp(0.0, 1.0));
     let m_omp = codedcam::metric::evaluate(truth.view(), omp.view())?;
     let m_gap = codedcam::metric::evaluate(truth.view(), gap.view())?;
-    println!(
+    outln!(
         "{:<8} {:>10} {:>8} {:>8}",
-        "method", "PSNR (dB)", "SSIM", "time"
-    );
-    println!(
+        "method",
+        "PSNR (dB)",
+        "SSIM",
+        "time"
+    )?;
+    outln!(
         "{:<8} {:>10.2} {:>8.4} {:>7.1}s",
         "OMP",
         m_omp.psnr,
         m_omp.ssim,
         info.elapsed.as_secs_f64()
-    );
-    println!(
+    )?;
+    outln!(
         "{:<8} {:>10.2} {:>8.4} {:>7.1}s",
         "GAP-TV",
         m_gap.psnr,
         m_gap.ssim,
         ginfo.elapsed.as_secs_f64()
-    );
+    )?;
     codedcam_io::save_npy(dir.join("omp.npy"), &omp)?;
     codedcam_io::save_npy(dir.join("gap-tv.npy"), &gap)?;
     codedcam_io::save_gif(
@@ -167,9 +174,9 @@ fn reconstruct(
         &[truth.view(), omp.view(), gap.view()],
         8,
     )?;
-    println!(
+    outln!(
         "wrote {0}/pixel-bump/coded.png, {0}/omp.npy, {0}/gap-tv.npy and {0}/side-by-side.gif (truth | OMP | GAP-TV)",
         dir.display()
-    );
+    )?;
     Ok(())
 }

@@ -1,4 +1,5 @@
 use crate::input;
+use crate::out::outln;
 use anyhow::{Context, Result};
 use clap::Args;
 
@@ -21,6 +22,8 @@ pub struct EvalArgs {
 pub fn run(a: EvalArgs) -> Result<()> {
     let truth = input::video(&a.truth, a.var.as_deref(), "TRUTH")?;
     let est = input::video(&a.estimate, a.var.as_deref(), "ESTIMATE")?;
+    // SSIM's filtered moments: five f32 images per frame pair, plus the per-frame rows.
+    super::check_video_memory("comparing the videos", truth.dim(), 6)?;
     let report = codedcam::metric::evaluate(truth.view(), est.view()).with_context(|| {
         format!(
             "comparing {} (ESTIMATE) with {} (TRUTH)",
@@ -28,26 +31,35 @@ pub fn run(a: EvalArgs) -> Result<()> {
         )
     })?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?)?;
         return Ok(());
     }
-    println!(
+    outln!(
         "{:>6} {:>10} {:>8} {:>8}",
-        "frame", "PSNR (dB)", "SSIM", "RMSE"
-    );
+        "frame",
+        "PSNR (dB)",
+        "SSIM",
+        "RMSE"
+    )?;
     for f in &report.per_frame {
-        println!(
+        outln!(
             "{:>6} {:>10.3} {:>8.4} {:>8.4}",
-            f.frame, f.psnr, f.ssim, f.rmse
-        );
+            f.frame,
+            f.psnr,
+            f.ssim,
+            f.rmse
+        )?;
     }
-    println!(
+    outln!(
         "{:>6} {:>10.3} {:>8.4} {:>8.4}",
-        "mean", report.psnr, report.ssim, report.rmse
-    );
-    println!(
+        "mean",
+        report.psnr,
+        report.ssim,
+        report.rmse
+    )?;
+    outln!(
         "whole-volume PSNR {:.3} dB, whole-video RMSE {:.4} (PSNR peak 1; RMSE normalised by the truth's range)",
         report.psnr_volume, report.rmse_volume
-    );
+    )?;
     Ok(())
 }

@@ -1,4 +1,5 @@
-use anyhow::{Context, Result};
+use crate::out::outln;
+use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use codedcam::shutter::{check_f32, ConstraintCheck, ShutterKind, ShutterSpec};
 use std::path::PathBuf;
@@ -7,10 +8,12 @@ use std::process::ExitCode;
 #[derive(Debug, Subcommand)]
 pub enum MaskCommand {
     /// Generate a binary shutter mask (T, H, W) of one of the paper's sampling functions, as .npy (u8 0/1).
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Generate(GenerateArgs),
     /// Check a mask against the sensor's constraints: binary, one bump per pixel, one bump length for all
     /// pixels, every M x M window covering all T sub-frames. Exit code 0 when all hold, 1 when one does not,
     /// 2 on an error.
+    #[command(after_help = crate::cmd::EXIT_CODES_CHECK)]
     Check(CheckArgs),
 }
 
@@ -90,33 +93,59 @@ pub struct CheckArgs {
 pub fn run(cmd: MaskCommand) -> Result<ExitCode> {
     match cmd {
         MaskCommand::Generate(a) => {
+            let out = super::Output::file(&a.output, "-o")?;
+            // The u8 mask and the generators' f32 working arrays.
+            crate::budget::check(
+                &format!(
+                    "a {} x {} x {} mask (--frames / --height / --width)",
+                    a.frames, a.height, a.width
+                ),
+                crate::budget::bytes(&[a.frames, a.height, a.width], 1 + 2 * 4),
+            )?;
             let spec = a.shutter.spec(a.kind, a.frames);
             let mask = spec
                 .generate(a.height, a.width, a.shutter.seed)
                 .with_context(|| format!("generating a {} mask", a.kind))?;
-            codedcam_io::save_npy(&a.output, &mask)
+            codedcam_io::save_npy(&out.path, &mask)
                 .with_context(|| format!("writing {}", a.output.display()))?;
+            out.commit()?;
             Ok(ExitCode::SUCCESS)
         }
         MaskCommand::Check(a) => {
-            let arr = codedcam_io::load_array(&a.mask, a.var.as_deref())
-                .context("reading the mask (MASK)")?;
-            let raw = arr.to_f32(codedcam_io::Scale::Raw);
-            let raw = raw.into_dimensionality::<ndarray::Ix3>().map_err(|_| {
-                anyhow::anyhow!(
-                    "{}: a mask must be a 3-D (T, H, W) array (MASK)",
-                    a.mask.display()
-                )
-            })?;
+            if a.patch == 0 {
+                bail!("--patch must be at least 1 pixel, got 0");
+            }
+            if a.bump == Some(0) {
+                bail!("--bump must be at least 1 sub-frame, got 0");
+            }
+            // Read exactly as the loaders do: 0/1 data, black-and-white PNG frames (0/255), or a measured
+            // mask in [0, 1]; anything else (NaN, values outside [0, 1], another rank) is bad input.
+            let mask = crate::input::mask(&a.mask, a.var.as_deref(), "MASK")?;
+            let raw = match mask {
+                codedcam::sensing::Mask::Binary(m) => m.mapv(f32::from),
+                codedcam::sensing::Mask::Real(m) => m,
+            };
+            let (t, h, w) = raw.dim();
             if raw.is_empty() {
-                anyhow::bail!("{}: the mask is empty (MASK)", a.mask.display());
+                bail!("{}: the mask is empty (MASK)", a.mask.display());
+            }
+            if let Some(l) = a.bump {
+                if l > t {
+                    bail!("--bump {l} is longer than the mask's {t} sub-frames");
+                }
+            }
+            if a.patch > h.min(w) {
+                bail!(
+                    "--patch {} is larger than the mask's {h} x {w} pixels (H x W)",
+                    a.patch
+                );
             }
             let report = check_f32(raw.view(), a.bump, Some(a.patch));
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                outln!("{}", serde_json::to_string_pretty(&report)?)?;
             } else {
                 let [t, h, w] = report.shape;
-                println!("mask {} ({t} x {h} x {w})", a.mask.display());
+                outln!("mask {} ({t} x {h} x {w})", a.mask.display())?;
                 let line = |name: &str, c: &ConstraintCheck| {
                     let status = if c.holds { "ok  " } else { "FAIL" };
                     let count = if c.holds {
@@ -124,12 +153,12 @@ pub fn run(cmd: MaskCommand) -> Result<ExitCode> {
                     } else {
                         format!(" ({} of {} violate)", c.violations, c.checked)
                     };
-                    println!("  {status} {name:<20} {}{count}", c.detail);
+                    outln!("  {status} {name:<20} {}{count}", c.detail)
                 };
-                line("binary", &report.binary);
-                line("single bump", &report.single_bump);
-                line("one bump length", &report.uniform_bump_length);
-                line(&format!("coverage {0}x{0}", report.patch), &report.coverage);
+                line("binary", &report.binary)?;
+                line("single bump", &report.single_bump)?;
+                line("one bump length", &report.uniform_bump_length)?;
+                line(&format!("coverage {0}x{0}", report.patch), &report.coverage)?;
             }
             Ok(if report.all_hold() {
                 ExitCode::SUCCESS

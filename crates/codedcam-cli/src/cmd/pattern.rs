@@ -14,10 +14,13 @@ use std::path::{Path, PathBuf};
 pub enum PatternCommand {
     /// Export a mask (T, H, W) as modulator frames plus `manifest.json` (sub-frame period, sub-frames per
     /// exposure, trigger order).
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Export(ExportArgs),
     /// Read an exported pattern folder back into a mask `.npy` (checks the round trip).
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Import(ImportArgs),
     /// Write a dot grid for geometric calibration as a binary PNG at the modulator's resolution.
+    #[command(after_help = crate::cmd::EXIT_CODES)]
     Grid(GridArgs),
 }
 

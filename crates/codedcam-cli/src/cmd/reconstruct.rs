@@ -187,7 +187,73 @@ fn load_raw_coded(
     Ok(ph.normalize_coded(raw.view(), frames)?)
 }
 
+/// The staged outputs of a reconstruction: written to temporaries, renamed into place together.
+struct Staged {
+    outputs: codedcam_io::atomic::Outputs,
+    npy: PathBuf,
+    png_dir: Option<PathBuf>,
+    gif: Option<PathBuf>,
+}
+
+/// Checks every output path before any work (and stages them).
+fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
+    let mut outputs = codedcam_io::atomic::Outputs::new();
+    let npy = outputs
+        .file(&a.output)
+        .with_context(|| format!("the output -o {}", a.output.display()))?;
+    let png_dir = match &a.png_dir {
+        Some(d) => Some(
+            outputs
+                .folder(d)
+                .with_context(|| format!("the output --png-dir {}", d.display()))?,
+        ),
+        None => None,
+    };
+    let gif = match &a.gif {
+        Some(g) => Some(
+            outputs
+                .file(g)
+                .with_context(|| format!("the output --gif {}", g.display()))?,
+        ),
+        None => None,
+    };
+    Ok(Staged {
+        outputs,
+        npy,
+        png_dir,
+        gif,
+    })
+}
+
+/// Flags that only GAP-TV reads.
+fn reject_ignored_flags(a: &ReconstructArgs, solver: Solver) -> Result<()> {
+    if solver == Solver::GapTv {
+        return Ok(());
+    }
+    let given: Vec<&str> = [
+        ("--iterations", a.iterations.is_some()),
+        ("--tv-weight", a.tv_weight.is_some()),
+        ("--tv-weight-final", a.tv_weight_final.is_some()),
+    ]
+    .into_iter()
+    .filter_map(|(f, g)| g.then_some(f))
+    .collect();
+    if !given.is_empty() {
+        bail!(
+            "{} appl{} only to --solver gap-tv; --solver {} does not use {}",
+            given.join(", "),
+            if given.len() == 1 { "ies" } else { "y" },
+            solver,
+            if given.len() == 1 { "it" } else { "them" }
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: ReconstructArgs) -> Result<()> {
+    let threads = crate::budget::threads(a.threads)?;
+    reject_ignored_flags(&a, Solver::from(a.solver))?;
+    let staged = stage_outputs(&a)?;
     let mask = input::mask(&a.mask, a.mask_var.as_deref(), "--mask")?;
     let (t, h, w) = mask.dim();
     let coded = match &a.calibration {
@@ -200,11 +266,6 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
             fmt_shape(coded.shape()),
             fmt_shape(&[t, h, w])
         );
-    }
-    if let Some(n) = a.threads {
-        if n == 0 {
-            bail!("--threads must be at least 1");
-        }
     }
     let solver = Solver::from(a.solver);
     let dict = match (solver, &a.dict) {
@@ -219,13 +280,14 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         tv_weight: a.tv_weight,
         tv_weight_final: a.tv_weight_final,
         clip: !a.no_clip,
-        ..a.omp.options(a.threads)
+        ..a.omp.options(threads)
     };
     options.validate(solver).context(match solver {
         Solver::Omp => "--sparsity / --tolerance / --stride",
         _ => "--iterations / --tv-weight",
     })?;
-    if solver == Solver::GapTv {
+    estimate_memory(&a, (t, h, w), dict.as_ref(), threads)?;
+    if matches!(solver, Solver::GapTv | Solver::P2c2) {
         warn_never_open(&mask.operator().context("--mask")?);
     }
     let bar = progress_bar(a.quiet, 0, solver_label(solver));
@@ -272,7 +334,33 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         ),
         _ => {}
     }
-    write_outputs(&a, &estimate)
+    write_outputs(staged, &estimate)
+}
+
+/// The working set of a reconstruction, checked against the memory budget before it starts: the estimate,
+/// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each), the mask's operator, the
+/// dictionary with its per-mask tables, and each thread's patch scratch.
+fn estimate_memory(
+    a: &ReconstructArgs,
+    (t, h, w): (usize, usize, usize),
+    dict: Option<&codedcam::dict::Dictionary>,
+    threads: Option<usize>,
+) -> Result<()> {
+    use crate::budget::bytes;
+    let video = bytes(&[t, h, w], 4);
+    let (atoms, dim) = dict.map_or((0, 0), |d| (d.len(), d.dim()));
+    let threads =
+        threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |p| p.get()));
+    let per_thread = bytes(&[atoms.max(1), dim.max(64)], 4 * 4) + (8 << 20);
+    let total = video * 5 + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128;
+    crate::budget::check(
+        &format!(
+            "reconstructing {t} x {h} x {w} (T x H x W){}",
+            dict.map_or(String::new(), |d| format!(" with {} atoms", d.len()))
+        ),
+        total,
+    )
+    .with_context(|| format!("before reading on (--mask {})", a.mask.display()))
 }
 
 fn solver_label(s: Solver) -> &'static str {
@@ -302,17 +390,18 @@ fn warn_never_open(op: &codedcam::sensing::CodedExposure) {
     }
 }
 
-fn write_outputs(a: &ReconstructArgs, video: &Video) -> Result<()> {
-    codedcam_io::save_npy(&a.output, video)
-        .with_context(|| format!("writing {} (-o)", a.output.display()))?;
-    if let Some(dir) = &a.png_dir {
+fn write_outputs(staged: Staged, video: &Video) -> Result<()> {
+    codedcam_io::save_npy(&staged.npy, video).context("writing the output (-o)")?;
+    if let Some(dir) = &staged.png_dir {
         let shown = video.mapv(|v| v.clamp(0.0, 1.0));
         codedcam_io::save_png_frames(dir, shown.view(), codedcam_io::BitDepth::Eight)
-            .with_context(|| format!("writing {} (--png-dir)", dir.display()))?;
+            .context("writing the frames (--png-dir)")?;
     }
-    if let Some(g) = &a.gif {
-        codedcam_io::save_gif(g, &[video.view()], 8)
-            .with_context(|| format!("writing {} (--gif)", g.display()))?;
+    if let Some(g) = &staged.gif {
+        codedcam_io::save_gif(g, &[video.view()], 8).context("writing the GIF (--gif)")?;
     }
-    Ok(())
+    staged
+        .outputs
+        .commit()
+        .context("putting the outputs in place (-o, --png-dir, --gif)")
 }

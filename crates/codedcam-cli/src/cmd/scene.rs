@@ -26,7 +26,15 @@ pub struct SceneArgs {
 }
 
 pub fn run(a: SceneArgs) -> Result<()> {
+    let out = super::Output::video(&a.output, "-o")?;
+    // The scene, its rendering buffers and the encoded output.
+    super::check_video_memory(
+        "rendering the scene (--frames / --height / --width)",
+        (a.frames, a.height, a.width),
+        3,
+    )?;
     let video = codedcam::scene::render(a.name, a.seed, a.frames, a.height, a.width)
         .context("--frames / --height / --width")?;
-    super::save_video(&a.output, video.view())
+    super::save_video(&out.path, video.view())?;
+    out.commit()
 }

@@ -1,6 +1,6 @@
 use super::mask::ShutterArgs;
 use crate::input;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use codedcam::sensing::{simulate, Mask, MaskSource, NoiseUnit, Sensor};
 use codedcam::shutter::ShutterKind;
@@ -85,8 +85,60 @@ pub struct SimulateArgs {
     output: PathBuf,
 }
 
+/// The files `simulate` writes into its output folder.
+const FILES: [&str; 5] = [
+    "coded.npy",
+    "mask.npy",
+    "truth.npy",
+    "coded.png",
+    "simulate.json",
+];
+
+/// Stages the output folder before any work: a new folder as a whole (created, then renamed into place), or
+/// each file of an existing one. Returns the set and where to write each of [`FILES`], in order.
+fn stage_outputs(dir: &Path) -> Result<(codedcam_io::atomic::Outputs, Vec<PathBuf>)> {
+    let mut outputs = codedcam_io::atomic::Outputs::new();
+    let ctx = || format!("the output folder -o {}", dir.display());
+    if dir.is_dir() {
+        let paths = FILES
+            .iter()
+            .map(|f| outputs.file(dir.join(f)).with_context(ctx))
+            .collect::<Result<Vec<_>>>()?;
+        Ok((outputs, paths))
+    } else if dir.exists() {
+        bail!("{}: a file of that name exists; -o is a folder", ctx())
+    } else {
+        let staged = outputs.folder(dir).with_context(ctx)?;
+        std::fs::create_dir(&staged).with_context(ctx)?;
+        Ok((outputs, FILES.iter().map(|f| staged.join(f)).collect()))
+    }
+}
+
 pub fn run(a: SimulateArgs) -> Result<()> {
+    let (outputs, paths) = stage_outputs(&a.output)?;
     let video = input::video(&a.video, a.var.as_deref(), "VIDEO")?;
+    let vt = video.dim().0;
+    if a.start >= vt {
+        bail!(
+            "--start {} is out of range: the video {} has {vt} frames, so --start must be at most {}",
+            a.start,
+            a.video,
+            vt.saturating_sub(1)
+        );
+    }
+    if let Some(f) = a.frames {
+        if f > vt - a.start {
+            bail!(
+                "--frames {f} from --start {} is out of range: the video {} has {vt} frames ({} from frame {})",
+                a.start,
+                a.video,
+                vt - a.start,
+                a.start
+            );
+        }
+    }
+    // The video is held (checked by its reader); the truth copy, the mask and its f32 operator, the coded image.
+    super::check_video_memory("simulating a capture of the video", video.dim(), 3)?;
     let loaded = match &a.mask {
         Some(p) => Some(input::mask(p, None, "--mask")?),
         None => None,
@@ -112,37 +164,33 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         )
     })?;
     let frames = sim.truth.dim().0;
-    write_outputs(&a.output, &sim.capture, &sim.mask, &sim.truth, &a, frames)
+    write_outputs(&paths, &sim.capture, &sim.mask, &sim.truth, &a, frames)?;
+    outputs
+        .commit()
+        .with_context(|| format!("putting the outputs in place in -o {}", a.output.display()))
 }
 
 fn write_outputs(
-    dir: &Path,
+    paths: &[PathBuf],
     capture: &codedcam::sensing::Capture,
     mask: &Mask,
     truth: &codedcam::video::Video,
     a: &SimulateArgs,
     frames: usize,
 ) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("creating the output folder {} (-o)", dir.display()))?;
-    let ctx = |f: &str| format!("writing {}", dir.join(f).display());
-    codedcam_io::save_npy(dir.join("coded.npy"), &capture.coded)
-        .with_context(|| ctx("coded.npy"))?;
+    let ctx = |f: &str| format!("writing {}", a.output.join(f).display());
+    codedcam_io::save_npy(&paths[0], &capture.coded).with_context(|| ctx(FILES[0]))?;
     match mask {
-        Mask::Binary(m) => codedcam_io::save_npy(dir.join("mask.npy"), m),
-        Mask::Real(m) => codedcam_io::save_npy(dir.join("mask.npy"), m),
+        Mask::Binary(m) => codedcam_io::save_npy(&paths[1], m),
+        Mask::Real(m) => codedcam_io::save_npy(&paths[1], m),
     }
-    .with_context(|| ctx("mask.npy"))?;
-    codedcam_io::save_npy(dir.join("truth.npy"), truth).with_context(|| ctx("truth.npy"))?;
+    .with_context(|| ctx(FILES[1]))?;
+    codedcam_io::save_npy(&paths[2], truth).with_context(|| ctx(FILES[2]))?;
     let preview = capture
         .coded
         .mapv(|v| (v as f64 / capture.full_scale) as f32);
-    codedcam_io::save_png(
-        dir.join("coded.png"),
-        preview.view(),
-        codedcam_io::BitDepth::Eight,
-    )
-    .with_context(|| ctx("coded.png"))?;
+    codedcam_io::save_png(&paths[3], preview.view(), codedcam_io::BitDepth::Eight)
+        .with_context(|| ctx(FILES[3]))?;
     let meta = serde_json::json!({
         "video": a.video,
         "var": a.var,
@@ -162,6 +210,6 @@ fn write_outputs(
         "adc_saturated_pixels": capture.saturated,
     });
     let text = serde_json::to_string_pretty(&meta)? + "\n";
-    super::write_text(&dir.join("simulate.json"), &text)?;
+    super::write_text(&paths[4], &text)?;
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! montages, and the exact configuration (`config.toml`). Dictionaries a study trains for itself are kept in
 //! `dicts/`, so a resumed run does not train them again.
 
+use crate::out::outln;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use codedcam::dict::Dictionary;
@@ -47,10 +48,18 @@ pub struct StudyArgs {
     /// Variable name of the videos inside .mat files
     #[arg(long, value_name = "NAME")]
     var: Option<String>,
-    /// Output folder; a folder holding an unfinished run of the same configuration is resumed
+    /// Output folder: a new folder, an empty one, or a study folder (one holding the .codedcam-study
+    /// marker a study writes); a study folder holding an unfinished run of the same configuration is resumed.
+    /// A non-empty folder without the marker is refused, so a study never deletes or overwrites a file it did
+    /// not write
     #[arg(short, long, value_name = "DIR")]
     output: PathBuf,
 }
+
+/// The most built-in scenes a study runs on.
+const MAX_BUILTIN: usize = 1000;
+/// The largest side of the built-in scenes, pixels.
+const MAX_SIZE: usize = 4096;
 
 /// Where the scenes come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,9 +67,9 @@ pub struct StudyArgs {
 struct Scenes {
     /// Video files (or scene: specs); when empty, `builtin` built-in scenes are used.
     videos: Vec<String>,
-    /// Number of built-in scenes (seeds 100, 101, ...).
+    /// Number of built-in scenes (seeds 100, 101, ...), 1 to [`MAX_BUILTIN`].
     builtin: usize,
-    /// Side of the built-in scenes, pixels.
+    /// Side of the built-in scenes, pixels (8 to [`MAX_SIZE`]).
     size: usize,
 }
 
@@ -253,6 +262,7 @@ pub fn run(a: StudyArgs) -> Result<()> {
     if !STUDIES.contains(&a.name.as_str()) {
         unknown(&a.name)?;
     }
+    check_ownership(&a.output)?;
     let mut file = match &a.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -302,6 +312,26 @@ pub fn run(a: StudyArgs) -> Result<()> {
 
 fn load_scenes(s: &Scenes, frames: usize, var: Option<&str>) -> Result<Vec<StudyScene>> {
     if s.videos.is_empty() {
+        if s.builtin == 0 || s.builtin > MAX_BUILTIN {
+            bail!(
+                "[scenes] builtin = {}: expected 1 to {MAX_BUILTIN} built-in scenes (or a list of videos)",
+                s.builtin
+            );
+        }
+        if s.size < 8 || s.size > MAX_SIZE {
+            bail!(
+                "[scenes] size = {}: expected a side of 8 to {MAX_SIZE} pixels",
+                s.size
+            );
+        }
+        // Every scene is held for the whole run, with a reconstruction and its working copies.
+        crate::budget::check(
+            &format!(
+                "{} built-in scenes of {frames} x {} x {} ([scenes] builtin / size)",
+                s.builtin, s.size, s.size
+            ),
+            crate::budget::bytes(&[s.builtin + 4, frames, s.size, s.size], 4),
+        )?;
         return experiment::builtin_scenes(s.builtin, frames, s.size)
             .context("the built-in scenes ([scenes] builtin / size)");
     }
@@ -333,9 +363,51 @@ fn load_scenes(s: &Scenes, frames: usize, var: Option<&str>) -> Result<Vec<Study
         })
 }
 
-/// Checks `dir` and writes its `config.toml`; returns true when a run of the same configuration is resumed.
-/// A run that is not resumed starts without the dictionaries of an earlier configuration.
+/// The marker file that makes a folder a study folder: `study` writes into (and replaces files in) a folder
+/// only when it created the folder, found it empty, or finds this marker in it.
+pub(crate) const MARKER: &str = ".codedcam-study";
+
+const MARKER_TEXT: &str = "This folder is the output of `codedcam study`. The study writes, replaces and removes \
+    its own files here (config.toml, results.csv, results.md, *.png, frames/, dicts/learned-*.npy) when it is run \
+    again with this folder as -o DIR. Remove this file to keep codedcam from touching the folder.\n";
+
+/// Checks that `dir` is a study folder or may become one: missing, empty, or holding [`MARKER`]. A non-empty
+/// folder without the marker is refused (nothing in it is touched).
+fn check_ownership(dir: &Path) -> Result<()> {
+    if !dir.exists() {
+        return Ok(());
+    }
+    if !dir.is_dir() {
+        bail!(
+            "-o {}: a file of that name exists; the output of a study is a folder",
+            dir.display()
+        );
+    }
+    if dir.join(MARKER).is_file() {
+        return Ok(());
+    }
+    let mut entries =
+        std::fs::read_dir(dir).with_context(|| format!("listing -o {}", dir.display()))?;
+    if let Some(first) = entries.next() {
+        let first = first.with_context(|| format!("listing -o {}", dir.display()))?;
+        bail!(
+            "-o {}: the folder is not empty (it holds '{}') and is not a study folder (it has no {MARKER} \
+             marker); a study writes only into a new folder, an empty one, or one of its own. Choose another \
+             -o DIR; nothing was changed. (A study folder written by an older codedcam can be adopted with \
+             `touch {}`.)",
+            dir.display(),
+            first.file_name().to_string_lossy(),
+            dir.join(MARKER).display()
+        );
+    }
+    Ok(())
+}
+
+/// Checks `dir` and writes its marker and `config.toml`; returns true when a run of the same configuration is
+/// resumed. A run that is not resumed starts without the dictionaries of an earlier configuration (only the
+/// `dicts/learned-*.npy` files a study writes are removed; nothing else in the folder is).
 fn prepare_dir(dir: &Path, file: &StudyFile) -> Result<bool> {
+    check_ownership(dir)?;
     let cfg_path = dir.join("config.toml");
     let csv_path = dir.join("results.csv");
     let mut resume = false;
@@ -358,12 +430,26 @@ fn prepare_dir(dir: &Path, file: &StudyFile) -> Result<bool> {
             dir.display()
         );
     }
-    let dicts = dir.join("dicts");
-    if !resume && dicts.exists() {
-        std::fs::remove_dir_all(&dicts).with_context(|| format!("removing {}", dicts.display()))?;
-    }
     std::fs::create_dir_all(dir.join("frames"))
         .with_context(|| format!("creating {} (-o)", dir.display()))?;
+    let marker = dir.join(MARKER);
+    if !marker.is_file() {
+        super::write_text(&marker, MARKER_TEXT)?;
+    }
+    let dicts = dir.join("dicts");
+    if !resume && dicts.is_dir() {
+        for entry in
+            std::fs::read_dir(&dicts).with_context(|| format!("listing {}", dicts.display()))?
+        {
+            let entry = entry.with_context(|| format!("listing {}", dicts.display()))?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let own = name.starts_with("learned-") && name.ends_with(".npy");
+            if own && entry.file_type().map(|t| t.is_file()).unwrap_or(false) {
+                std::fs::remove_file(entry.path())
+                    .with_context(|| format!("removing {}", entry.path().display()))?;
+            }
+        }
+    }
     let text = toml::to_string(file).context("encoding the configuration")?;
     super::write_text(&cfg_path, &text)?;
     Ok(resume)
@@ -644,13 +730,13 @@ fn sections(tables: &[(&str, Table, usize)]) -> String {
 /// Writes `results.md` and prints the first table and what was written.
 fn finish(ctx: &Ctx<'_>, md: &str, first: &Table, decimals: usize, written: &[&str]) -> Result<()> {
     super::write_text(&ctx.dir.join("results.md"), md)?;
-    println!("{}", first.to_markdown(decimals));
+    outln!("{}", first.to_markdown(decimals))?;
     let files: Vec<String> = ["results.csv", "results.md"]
         .iter()
         .chain(written)
         .map(|f| format!("{}/{f}", ctx.dir.display()))
         .collect();
-    println!("wrote {}", files.join(", "));
+    outln!("wrote {}", files.join(", "))?;
     Ok(())
 }
 

@@ -116,6 +116,21 @@ fn load_checkpoint(ckpt: &Path, a: &TrainArgs) -> Result<KsvdState> {
                 meta_path.display()
             )
         })? as usize;
+    // The record names the checkpoint it was written with (its CRC-32 and length): a checkpoint of another
+    // iteration than its record (a run stopped between the two writes) is a torn pair, refused.
+    let bytes = std::fs::read(ckpt)
+        .with_context(|| format!("--resume: cannot read the checkpoint {}", ckpt.display()))?;
+    let crc = meta.get("checkpoint_crc32").and_then(|v| v.as_u64());
+    let len = meta.get("checkpoint_bytes").and_then(|v| v.as_u64());
+    if crc != Some(u64::from(crc32fast::hash(&bytes))) || len != Some(bytes.len() as u64) {
+        bail!(
+            "--resume: the checkpoint {} and its record {} do not belong together (a torn pair: the run was \
+             stopped between writing the two, or one was replaced); the checkpoint cannot be trusted. Run \
+             without --resume to train from the start",
+            ckpt.display(),
+            meta_path.display()
+        );
+    }
     let dictionary = dictfile::load(ckpt, "--resume checkpoint")?;
     if dictionary.len() != a.atoms
         || dictionary.frames() != a.frames
@@ -132,9 +147,16 @@ fn load_checkpoint(ckpt: &Path, a: &TrainArgs) -> Result<KsvdState> {
     })
 }
 
+/// Writes the checkpoint, then its record, which holds the checkpoint's CRC-32 and length so that a pair
+/// torn by a stop between the two writes is detected on `--resume`.
 fn save_checkpoint(ckpt: &Path, a: &TrainArgs, state: &KsvdState, rms: f64) -> Result<()> {
     dictfile::save(ckpt, &state.dictionary)?;
-    let meta = serde_json::json!({ "iteration": state.iteration, "rms_error": rms, "parameters": fingerprint(a) });
+    let bytes = std::fs::read(ckpt)
+        .with_context(|| format!("reading back the checkpoint {}", ckpt.display()))?;
+    let meta = serde_json::json!({
+        "iteration": state.iteration, "rms_error": rms, "parameters": fingerprint(a),
+        "checkpoint_crc32": crc32fast::hash(&bytes), "checkpoint_bytes": bytes.len(),
+    });
     super::write_text(
         &sidecar(ckpt),
         &(serde_json::to_string_pretty(&meta)? + "\n"),
@@ -161,7 +183,28 @@ fn spec(a: &TrainArgs) -> LearnSpec {
     }
 }
 
+/// The working set of training, checked before the videos are read: the training matrix (samples x n) and
+/// its residuals, the sparse codes, the dictionary and its copies, the Gram matrix.
+fn check_memory(a: &TrainArgs) -> Result<()> {
+    use crate::budget::bytes;
+    let n = a.frames.saturating_mul(a.patch).saturating_mul(a.patch);
+    let s = a.sparsity.or(a.max_atoms).unwrap_or(n).min(n.max(1));
+    let total = bytes(&[a.samples, n], 4 * 3)
+        + bytes(&[a.samples, s], 8 * 2)
+        + bytes(&[a.atoms, n], 4 * 4)
+        + bytes(&[a.atoms, a.atoms], 4 * 2);
+    crate::budget::check(
+        &format!(
+            "training {} atoms of {} x {} x {} on {} samples (--atoms / --frames / --patch / --samples)",
+            a.atoms, a.frames, a.patch, a.patch, a.samples
+        ),
+        total,
+    )
+}
+
 pub fn run(a: TrainArgs) -> Result<()> {
+    let out = super::Output::file(&a.output, "-o")?;
+    check_memory(&a)?;
     let spec = spec(&a);
     spec.ksvd_params()
         .context("--atoms / --sparsity / --tolerance")?;
@@ -224,5 +267,6 @@ pub fn run(a: TrainArgs) -> Result<()> {
     if let Some(e) = failure {
         return Err(e.context("writing the checkpoint (--checkpoint)"));
     }
-    dictfile::save(&a.output, &state.dictionary)
+    dictfile::save(&out.path, &state.dictionary)?;
+    out.commit()
 }

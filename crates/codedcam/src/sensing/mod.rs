@@ -303,7 +303,16 @@ pub fn simulate(
         (None, MaskSource::Given(m)) => m.dim().0,
         (None, MaskSource::Shutter { .. }) => vt.saturating_sub(start),
     };
-    if frames == 0 || start + frames > vt {
+    if start >= vt {
+        return Err(Error::param(
+            "start",
+            format!(
+                "frame {start} is out of range: the video has {vt} frames (0 to {})",
+                vt.saturating_sub(1)
+            ),
+        ));
+    }
+    if frames == 0 || start.checked_add(frames).is_none_or(|end| end > vt) {
         return Err(Error::param(
             "frames",
             format!("{frames} frames from frame {start}: the video has only {vt} frames"),
