@@ -131,13 +131,17 @@ fn rejects_fortran_order_and_unsupported_dtypes() {
     for (name, kind, needle) in [
         ("fortran_2x3.npy", ErrorKind::Unsupported, "Fortran"),
         ("complex64_2.npy", ErrorKind::Unsupported, "complex64"),
-        ("f16_2.npy", ErrorKind::Unsupported, "float16"),
     ] {
         let p = fixture(name);
         let e = npy::read(&p).unwrap_err();
         assert_err(&e, kind, &p);
         assert!(e.to_string().contains(needle), "{e}");
     }
+    // float16 (what `codedcam dict pack` writes) is widened exactly to f32.
+    assert_eq!(
+        npy::read(fixture("f16_2.npy")).unwrap(),
+        Array::F32(ndarray::arr1(&[1.0f32, 2.0]).into_dyn())
+    );
 }
 
 #[test]
