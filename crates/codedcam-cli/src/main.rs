@@ -49,8 +49,9 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) if out::is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", report(&e));
-            if report(&e).contains("memory budget") {
+            let text = report(&e);
+            eprintln!("error: {text}");
+            if text.contains("memory budget") && !text.contains("--max-memory") {
                 eprintln!(
                     "hint: the memory budget is {}; a larger one can be set with --max-memory SIZE (e.g. \
                      --max-memory 64G), at the risk of running out of memory",

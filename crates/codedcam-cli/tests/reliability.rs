@@ -919,8 +919,11 @@ fn a_mat_zlib_bomb_is_refused_under_a_4gb_limit() {
         vec!["mask", "check", p(&bomb)],
         vec!["simulate", p(&bomb), "--shutter", "global", "-o", p(&out)],
     ] {
+        let start = Instant::now();
         let Some(o) = limited(&args) else { return };
         assert_budget_refusal(&o, &["bomb.mat"]);
+        eprintln!("{args:?}: refused in {:?}", start.elapsed());
+        assert!(start.elapsed() < Duration::from_secs(10));
     }
     assert!(!out.exists());
 }
@@ -933,10 +936,13 @@ fn a_png_header_of_23170_squared_16_bit_rgb_is_refused_under_a_4gb_limit() {
     let mask = dir.path().join("m.npy");
     codedcam_io::save_npy(&mask, &Array3::<u8>::ones((2, 4, 4))).unwrap();
     let out = dir.path().join("out.npy");
+    let start = Instant::now();
     let Some(o) = limited(&["reconstruct", p(&bomb), "--mask", p(&mask), "-o", p(&out)]) else {
         return;
     };
     assert_budget_refusal(&o, &["big.png", "23170x23170"]);
+    eprintln!("the PNG bomb: refused in {:?}", start.elapsed());
+    assert!(start.elapsed() < Duration::from_secs(10));
     assert!(!out.exists());
 }
 
