@@ -1088,3 +1088,41 @@ fn threads_are_capped_and_special_files_are_not_read() {
         assert!(start.elapsed() < Duration::from_secs(5));
     }
 }
+
+#[test]
+fn the_demo_folder_appears_whole_replaces_only_its_own_and_refuses_a_foreign_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let run = |out: &Path| {
+        codedcam(&[
+            "demo",
+            "--size",
+            "32",
+            "--frames",
+            "9",
+            "--no-reconstruct",
+            "-o",
+            p(out),
+        ])
+    };
+    ok(&run(&out));
+    let first = tree(&out);
+    assert!(first.iter().any(|e| e == ".codedcam-demo"), "{first:?}");
+    assert!(first.iter().any(|e| e == "truth.npy"), "{first:?}");
+    // A second demo replaces the first as a whole.
+    ok(&run(&out));
+    assert_eq!(tree(&out), first);
+    // Someone's folder is refused before any work.
+    let foreign = dir.path().join("mine");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("thesis.tex"), "years of work").unwrap();
+    assert_error(&run(&foreign), &["thesis.tex", "-o"]);
+    assert_eq!(tree(&foreign), ["thesis.tex"]);
+    assert_eq!(
+        tree(dir.path())
+            .iter()
+            .filter(|e| e.contains(".staged"))
+            .count(),
+        0
+    );
+}

@@ -320,6 +320,8 @@ struct Staged {
     name: String,
     stage: tempfile::TempDir,
     kind: OutputKind,
+    /// A folder holding a file of this name may be replaced as a whole (see [`Outputs::folder_marked`]).
+    marker: Option<String>,
     _record: TempRecord,
 }
 
@@ -415,7 +417,7 @@ impl Outputs {
                 ));
             }
         }
-        self.add(target, OutputKind::File)
+        self.add(target, OutputKind::File, None)
     }
 
     /// Adds a folder output (e.g. PNG frames): checks `target` now (its parent exists; an existing folder
@@ -430,11 +432,35 @@ impl Outputs {
     /// ```
     pub fn folder(&mut self, target: impl AsRef<Path>) -> Result<PathBuf> {
         let target = target.as_ref();
-        check_replaceable_folder(target)?;
-        self.add(target, OutputKind::Folder)
+        check_replaceable_folder(target, None)?;
+        self.add(target, OutputKind::Folder, None)
     }
 
-    fn add(&mut self, target: &Path, kind: OutputKind) -> Result<PathBuf> {
+    /// Adds a folder output that a command owns as a whole (e.g. the demo's folder): like
+    /// [`Outputs::folder`], and an existing folder holding a file named `marker` (which the command writes
+    /// into every such folder) is replaced as a whole too.
+    ///
+    /// ```
+    /// let root = tempfile::tempdir().unwrap();
+    /// let out = root.path().join("demo");
+    /// std::fs::create_dir(&out).unwrap();
+    /// std::fs::write(out.join("truth.npy"), "old").unwrap();
+    /// let mut o = codedcam_io::atomic::Outputs::new();
+    /// assert!(o.folder_marked(&out, ".mine").is_err()); // not ours
+    /// std::fs::write(out.join(".mine"), "").unwrap();
+    /// let staged = o.folder_marked(&out, ".mine").unwrap();
+    /// std::fs::create_dir(&staged).unwrap();
+    /// std::fs::write(staged.join(".mine"), "").unwrap();
+    /// o.commit().unwrap();
+    /// assert!(!out.join("truth.npy").exists() && out.join(".mine").exists());
+    /// ```
+    pub fn folder_marked(&mut self, target: impl AsRef<Path>, marker: &str) -> Result<PathBuf> {
+        let target = target.as_ref();
+        check_replaceable_folder(target, Some(marker))?;
+        self.add(target, OutputKind::Folder, Some(marker.to_string()))
+    }
+
+    fn add(&mut self, target: &Path, kind: OutputKind, marker: Option<String>) -> Result<PathBuf> {
         let (parent, name) = parent_of(target)?;
         let same = |a: &Path, b: &Path| {
             let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
@@ -464,6 +490,7 @@ impl Outputs {
             name,
             stage,
             kind,
+            marker,
             _record: record,
         };
         let path = staged.staged_path();
@@ -502,7 +529,7 @@ impl Outputs {
                 ));
             }
             if s.kind == OutputKind::Folder {
-                check_replaceable_folder(&s.target)?;
+                check_replaceable_folder(&s.target, s.marker.as_deref())?;
             }
         }
         let reg = registry();
@@ -559,9 +586,12 @@ impl Outputs {
 }
 
 /// Whether `dir` may be written as a folder output: its parent exists; it does not exist, or it is a folder
-/// that is empty or holds only `frame_*.png` files.
-fn check_replaceable_folder(dir: &Path) -> Result<()> {
+/// that is empty, holds only `frame_*.png` files, or holds the file `marker`.
+fn check_replaceable_folder(dir: &Path, marker: Option<&str>) -> Result<()> {
     parent_of(dir)?;
+    if dir.is_dir() && marker.is_some_and(|m| dir.join(m).is_file()) {
+        return Ok(());
+    }
     if dir.is_dir() {
         if let Err(other) = replaceable(dir)? {
             return Err(parameter(

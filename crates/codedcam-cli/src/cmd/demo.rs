@@ -40,9 +40,37 @@ pub struct DemoArgs {
     no_reconstruct: bool,
 }
 
+/// The file that marks a folder as the demo's own: such a folder is replaced as a whole by the next demo.
+const MARKER: &str = ".codedcam-demo";
+
 pub fn run(a: DemoArgs) -> Result<()> {
-    let dir = &a.output;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {} (-o)", dir.display()))?;
+    // The whole folder is written into a staging folder and renamed into place at the end.
+    let mut outputs = codedcam_io::atomic::Outputs::new();
+    let staged = outputs.folder_marked(&a.output, MARKER).with_context(|| {
+        format!(
+            "the output folder -o {} (a new folder, an empty one, or one an earlier demo wrote)",
+            a.output.display()
+        )
+    })?;
+    super::check_video_memory(
+        "the demo's scene (--frames / --size)",
+        (a.frames, a.size, a.size),
+        8,
+    )?;
+    std::fs::create_dir(&staged)
+        .with_context(|| format!("creating {} (-o)", a.output.display()))?;
+    super::write_text(
+        &staged.join(MARKER),
+        "This folder was written by `codedcam demo`; the next demo with this -o replaces it as a whole.\n",
+    )?;
+    run_in(&a, &staged)?;
+    outputs
+        .commit()
+        .with_context(|| format!("putting the demo's folder {} in place", a.output.display()))
+}
+
+/// Writes the demo into `dir` (the staging folder).
+fn run_in(a: &DemoArgs, dir: &std::path::Path) -> Result<()> {
     let truth = codedcam::scene::render(a.scene, 0, a.frames, a.size, a.size)
         .context("--frames / --size")?;
     codedcam_io::save_npy(dir.join("truth.npy"), &truth)?;
@@ -55,7 +83,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         a.size,
         a.bump,
         a.patch,
-        dir.display()
+        a.output.display()
     )?;
     outln!(
         "{:<14} {:>7} {:>12} {:>12}",
@@ -119,18 +147,18 @@ pub fn run(a: DemoArgs) -> Result<()> {
         return Ok(());
     }
     let (op, coded) = pixel_bump.expect("pixel-bump is one of the shutters");
-    reconstruct(&a, &truth, &op, &coded)
+    reconstruct(a, dir, &truth, &op, &coded)
 }
 
 /// Reconstructs the pixel-bump capture with OMP (built-in dictionary) and GAP-TV and compares both.
 fn reconstruct(
     a: &DemoArgs,
+    dir: &std::path::Path,
     truth: &codedcam::video::Video,
     op: &CodedExposure,
     coded: &ndarray::Array2<f32>,
 ) -> Result<()> {
     use codedcam::solve::{gap_tv, patch_sparse};
-    let dir = &a.output;
     let dict = codedcam_io::builtin::dictionary(a.frames)
         .context("--frames: the demo's OMP uses a built-in dictionary")?;
     outln!(
@@ -176,7 +204,7 @@ fn reconstruct(
     )?;
     outln!(
         "wrote {0}/pixel-bump/coded.png, {0}/omp.npy, {0}/gap-tv.npy and {0}/side-by-side.gif (truth | OMP | GAP-TV)",
-        dir.display()
+        a.output.display()
     )?;
     Ok(())
 }
