@@ -10,6 +10,7 @@ mod input;
 mod out;
 
 use clap::Parser;
+use std::io::Write;
 use std::process::ExitCode;
 
 /// The error and its causes, each printed once: a cause whose text an earlier message already holds (an I/O
@@ -36,7 +37,11 @@ fn handle_signals() {
     std::thread::spawn(move || {
         if let Some(sig) = signals.forever().next() {
             codedcam_io::atomic::remove_temporaries();
-            eprintln!("\ninterrupted: temporary outputs removed");
+            // Not eprintln!: a closed stderr must not keep the process from exiting.
+            let _ = writeln!(
+                std::io::stderr(),
+                "\ninterrupted: temporary outputs removed"
+            );
             std::process::exit(128 + sig);
         }
     });

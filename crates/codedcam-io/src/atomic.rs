@@ -516,6 +516,9 @@ impl Outputs {
     /// assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     /// ```
     pub fn commit(self) -> Result<()> {
+        if self.staged.is_empty() {
+            return Ok(());
+        }
         for s in &self.staged {
             let p = s.staged_path();
             let written = match s.kind {

@@ -225,9 +225,13 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
     })
 }
 
-/// Flags that only GAP-TV reads.
+/// Refuses the GAP-TV flags for the solvers that would ignore them.
 fn reject_ignored_flags(a: &ReconstructArgs, solver: Solver) -> Result<()> {
-    if solver == Solver::GapTv {
+    let ignores = matches!(
+        solver,
+        Solver::Omp | Solver::ThinOut | Solver::FlexibleVoxels | Solver::P2c2
+    );
+    if !ignores {
         return Ok(());
     }
     let given: Vec<&str> = [

@@ -126,17 +126,7 @@ pub fn run(a: SimulateArgs) -> Result<()> {
             vt.saturating_sub(1)
         );
     }
-    if let Some(f) = a.frames {
-        if f > vt - a.start {
-            bail!(
-                "--frames {f} from --start {} is out of range: the video {} has {vt} frames ({} from frame {})",
-                a.start,
-                a.video,
-                vt - a.start,
-                a.start
-            );
-        }
-    }
+
     // The video is held (checked by its reader); the truth copy, the mask and its f32 operator, the coded image.
     super::check_video_memory("simulating a capture of the video", video.dim(), 3)?;
     let loaded = match &a.mask {
