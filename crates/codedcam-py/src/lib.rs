@@ -327,7 +327,9 @@ fn generate_mask(
 }
 
 /// Checks a mask against the sensor's constraints (`codedcam mask check --json`): a dict with the keys
-/// shape, patch, binary, single_bump, uniform_bump_length, coverage and all_hold.
+/// shape, patch, binary, single_bump, uniform_bump_length, coverage and all_hold. A mask the loaders refuse
+/// (NaN, values outside [0, 1]) is a ValueError, as it is the CLI's exit code 2; a measured mask in [0, 1]
+/// is reported (not binary).
 #[pyfunction]
 #[pyo3(signature = (mask, *, bump=None, patch=codedcam::shutter::DEFAULT_PATCH))]
 fn check_mask(
@@ -336,7 +338,8 @@ fn check_mask(
     bump: Option<usize>,
     patch: usize,
 ) -> PyResult<Py<PyAny>> {
-    // Any values: a mask that breaks a constraint (a 2, a 0.5) is reported, not refused, as by the CLI.
+    // Values the loaders read (0/1, or measured in [0, 1]: a 0.5 is reported as not binary); a 2 or a NaN is
+    // refused, as by the CLI.
     let dtypes = "uint8 or float32";
     let a = untyped(mask, "mask", 3, "(T, H, W)", dtypes)?;
     let values = if is::<u8>(a) {
@@ -358,6 +361,7 @@ fn check_mask(
     if values.is_empty() {
         return Err(PyValueError::new_err("mask: the mask is empty"));
     }
+    codedcam::sensing::Mask::classify(values.clone()).lib()?;
     let report = py.detach(|| codedcam::shutter::check_f32(values.view(), bump, Some(patch)));
     let out = to_py(py, &report)?;
     out.bind(py).set_item("all_hold", report.all_hold())?;

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import codedcam
-from conftest import cli_json, run, same_file
+from conftest import cli_error, cli_json, run, same_file
 
 T, H, W = 9, 40, 44
 
@@ -190,8 +190,13 @@ def test_check_reports_masks_that_break_constraints(tmp):
     bad = m.copy()
     bad[0, 5, 6] = 2
     real = m.astype(np.float32) * np.float32(0.5)
-    for arr in (bad, real):
-        np.save(tmp / "m.npy", arr)
-        cli = cli_json("mask", "check", tmp / "m.npy", "--bump", 2, "--json")
-        report = codedcam.check_mask(arr, bump=2)
-        assert report.pop("all_hold") is False and report == cli
+    # A measured mask in [0, 1] is read and reported (not binary: the CLI's exit code 1).
+    np.save(tmp / "m.npy", real)
+    cli = cli_json("mask", "check", tmp / "m.npy", "--bump", 2, "--json")
+    report = codedcam.check_mask(real, bump=2)
+    assert report.pop("all_hold") is False and report == cli
+    # A value the loaders refuse (a 2) is bad input: ValueError, the CLI's exit code 2, the same message.
+    np.save(tmp / "m.npy", bad)
+    with pytest.raises(ValueError) as e:
+        codedcam.check_mask(bad, bump=2)
+    assert str(e.value) in cli_error("mask", "check", tmp / "m.npy", "--bump", 2, "--json")

@@ -64,6 +64,7 @@ pub struct CalibrateArgs {
 
 /// Runs `codedcam calibrate`.
 pub fn run(a: CalibrateArgs) -> Result<()> {
+    let out = super::Output::folder(&a.output, "-o")?;
     let dark = load_frame(&a.dark, a.bits, "--dark")?;
     let flat = load_frame(&a.flat, a.bits, "--flat")?;
     let patterns = load_stack(&a.patterns, a.bits, "--patterns")?;
@@ -102,7 +103,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         "vignetting": cal.vignetting,
     });
     let flat_out = &cal.photometric.dark() + &cal.photometric.span();
-    codedcam_io::atomic::write_dir(&a.output, |tmp| {
+    codedcam_io::atomic::write_dir(&out.path, |tmp| {
         codedcam_io::save_npy(tmp.join("effective_mask.npy"), &cal.effective_mask)?;
         codedcam_io::save_npy(tmp.join("dark.npy"), &cal.photometric.dark())?;
         codedcam_io::save_npy(tmp.join("flat.npy"), &flat_out)?;
@@ -112,6 +113,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         })
     })
     .with_context(|| format!("writing the calibration folder {}", a.output.display()))?;
+    out.commit()?;
     if a.json {
         outln!("{}", serde_json::to_string_pretty(&summary)?)?;
     } else {

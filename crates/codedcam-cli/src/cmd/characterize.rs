@@ -182,6 +182,23 @@ fn mtf(a: &MtfArgs) -> Result<()> {
             .map(|s| s.parse::<Region>().map(Some).context("--region"))
             .collect::<Result<_>>()?
     };
+    // Every plot is checked before any work and written all together.
+    let mut plots = codedcam_io::atomic::Outputs::new();
+    let mut staged = vec![];
+    if let Some(p) = &a.plot {
+        for k in 0..regions.len() {
+            let path = if regions.len() > 1 {
+                suffixed(p, k)
+            } else {
+                p.clone()
+            };
+            staged.push(
+                plots
+                    .file(&path)
+                    .with_context(|| format!("--plot {}", path.display()))?,
+            );
+        }
+    }
     let mut out = Vec::new();
     for (k, r) in regions.iter().enumerate() {
         let what = match r {
@@ -197,14 +214,9 @@ fn mtf(a: &MtfArgs) -> Result<()> {
         };
         let res = slanted_edge_mtf(img.view(), *r, &MtfParams::default())
             .with_context(|| format!("measuring the MTF of {what}"))?;
-        if let Some(p) = &a.plot {
-            let path = if regions.len() > 1 {
-                suffixed(p, k)
-            } else {
-                p.clone()
-            };
-            write_rgb_png(&path, mtf_plot(&res, 640, 480)?.view())
-                .with_context(|| format!("--plot {}", path.display()))?;
+        if let Some(path) = staged.get(k) {
+            write_rgb_png(path, mtf_plot(&res, 640, 480)?.view())
+                .with_context(|| format!("--plot (region {k})"))?;
         }
         if !a.json {
             outln!(
@@ -226,6 +238,9 @@ fn mtf(a: &MtfArgs) -> Result<()> {
             "vertical_edge": res.vertical_edge,
         }));
     }
+    plots
+        .commit()
+        .context("putting the plots in place (--plot)")?;
     if a.json {
         let v = if out.len() == 1 {
             out.remove(0)

@@ -202,6 +202,20 @@ impl Output {
         })
     }
 
+    /// A folder output given by `flag` (see [`codedcam_io::atomic::Outputs::folder`]).
+    pub fn folder(target: &std::path::Path, flag: &str) -> Result<Self> {
+        use anyhow::Context;
+        let mut set = codedcam_io::atomic::Outputs::new();
+        let path = set
+            .folder(target)
+            .with_context(|| format!("the output {flag} {}", target.display()))?;
+        Ok(Output {
+            set,
+            path,
+            flag: flag.to_string(),
+        })
+    }
+
     /// Renames the written output into place.
     pub fn commit(self) -> Result<()> {
         use anyhow::Context;

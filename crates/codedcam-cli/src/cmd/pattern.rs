@@ -105,6 +105,7 @@ pub fn run(c: PatternCommand) -> Result<()> {
 }
 
 fn export(a: &ExportArgs) -> Result<()> {
+    let out = super::Output::folder(&a.output, "-o")?;
     let mask = codedcam_io::load_mask(&a.mask, a.var.as_deref())
         .with_context(|| format!("reading the mask {}", a.mask.display()))?;
     let format: PatternFormat = a.format.parse().context("--format")?;
@@ -126,12 +127,13 @@ fn export(a: &ExportArgs) -> Result<()> {
         .context("the mask does not fit this modulator timing or placement (--rate, --exposure, --resolution, --offset)")?;
     let frames =
         modulator_frames(&mask, &placement).context("placing the mask on the modulator")?;
-    codedcam_io::atomic::write_dir(&a.output, |tmp| {
+    codedcam_io::atomic::write_dir(&out.path, |tmp| {
         write_patterns(tmp, &frames, &manifest).map_err(|e| {
             codedcam_io::Error::new(codedcam_io::ErrorKind::Encoding, tmp, format!("{e:#}"))
         })
     })
-    .with_context(|| format!("writing the pattern folder {}", a.output.display()))
+    .with_context(|| format!("writing the pattern folder {}", a.output.display()))?;
+    out.commit()
 }
 
 fn write_patterns(dir: &Path, frames: &Array3<u8>, manifest: &PatternManifest) -> Result<()> {
@@ -156,6 +158,7 @@ fn write_patterns(dir: &Path, frames: &Array3<u8>, manifest: &PatternManifest) -
 }
 
 fn import(a: &ImportArgs) -> Result<()> {
+    let out = super::Output::file(&a.output, "-o")?;
     let mpath = a.dir.join("manifest.json");
     let text =
         std::fs::read_to_string(&mpath).with_context(|| format!("reading {}", mpath.display()))?;
@@ -206,8 +209,9 @@ fn import(a: &ImportArgs) -> Result<()> {
         invert: m.invert,
     };
     let mask = extract_mask(frames.view(), &placement, m.mask_size.1, m.mask_size.0)?;
-    codedcam_io::save_npy(&a.output, &mask)
-        .with_context(|| format!("writing {}", a.output.display()))
+    codedcam_io::save_npy(&out.path, &mask)
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    out.commit()
 }
 
 fn grid(a: &GridArgs) -> Result<()> {
@@ -223,14 +227,20 @@ fn grid(a: &GridArgs) -> Result<()> {
         origin: parse_xy(&a.origin, "--origin")?,
         radius: a.radius,
     };
+    let out = super::Output::file(&a.output, "-o")?;
+    crate::budget::check(
+        &format!("a {w}x{h} dot grid (--resolution)"),
+        crate::budget::bytes(&[w, h], 1 + 4 + 1),
+    )?;
     let img = g
         .render(h, w)
         .context("the dot grid (--rows, --cols, --pitch, --origin, --radius)")?;
     let img = if a.invert { img.mapv(|v| 1 - v) } else { img };
     codedcam_io::save_png(
-        &a.output,
+        &out.path,
         img.mapv(f32::from).view(),
         codedcam_io::BitDepth::Eight,
     )
-    .with_context(|| format!("writing {}", a.output.display()))
+    .with_context(|| format!("writing {}", a.output.display()))?;
+    out.commit()
 }
