@@ -1,6 +1,7 @@
 //! `codedcam calibrate`: geometric and photometric calibration of a modulator prototype from captures.
 
 use super::capture::{load_frame, load_stack, parse_xy, write_json};
+use crate::out::outln;
 use anyhow::{Context, Result};
 use codedcam::prototype::{
     calibrate, CalibrationCaptures, CalibrationParams, DotGrid, PhotometricParams,
@@ -63,6 +64,7 @@ pub struct CalibrateArgs {
 
 /// Runs `codedcam calibrate`.
 pub fn run(a: CalibrateArgs) -> Result<()> {
+    let out = super::Output::folder(&a.output, "-o")?;
     let dark = load_frame(&a.dark, a.bits, "--dark")?;
     let flat = load_frame(&a.flat, a.bits, "--flat")?;
     let patterns = load_stack(&a.patterns, a.bits, "--patterns")?;
@@ -101,7 +103,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         "vignetting": cal.vignetting,
     });
     let flat_out = &cal.photometric.dark() + &cal.photometric.span();
-    codedcam_io::atomic::write_dir(&a.output, |tmp| {
+    codedcam_io::atomic::write_dir(&out.path, |tmp| {
         codedcam_io::save_npy(tmp.join("effective_mask.npy"), &cal.effective_mask)?;
         codedcam_io::save_npy(tmp.join("dark.npy"), &cal.photometric.dark())?;
         codedcam_io::save_npy(tmp.join("flat.npy"), &flat_out)?;
@@ -111,13 +113,14 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         })
     })
     .with_context(|| format!("writing the calibration folder {}", a.output.display()))?;
+    out.commit()?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        outln!("{}", serde_json::to_string_pretty(&summary)?)?;
     } else {
-        println!(
+        outln!(
             "homography residual {:.3} px RMS ({:.3} px max) over {} dots; {} sub-frames of effective mask, {} values clipped; vignetting corner/centre {:.3}",
             cal.geometry.rms_px, cal.geometry.max_px, cal.geometry.points, cal.effective_mask.dim().0, cal.clipped, cal.vignetting.corner_ratio
-        );
+        )?;
     }
     Ok(())
 }

@@ -1,5 +1,6 @@
 use super::reconstruct::OmpArgs;
 use super::simulate::SensorArgs;
+use crate::out::outln;
 use anyhow::{Context, Result};
 use clap::Args;
 use codedcam::scene::SceneKind;
@@ -39,14 +40,42 @@ pub struct DemoArgs {
     no_reconstruct: bool,
 }
 
+/// The file that marks a folder as the demo's own: such a folder is replaced as a whole by the next demo.
+const MARKER: &str = ".codedcam-demo";
+
 pub fn run(a: DemoArgs) -> Result<()> {
-    let dir = &a.output;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {} (-o)", dir.display()))?;
+    // The whole folder is written into a staging folder and renamed into place at the end.
+    let mut outputs = codedcam_io::atomic::Outputs::new();
+    let staged = outputs.folder_marked(&a.output, MARKER).with_context(|| {
+        format!(
+            "the output folder -o {} (a new folder, an empty one, or one an earlier demo wrote)",
+            a.output.display()
+        )
+    })?;
+    super::check_video_memory(
+        "the demo's scene (--frames / --size)",
+        (a.frames, a.size, a.size),
+        8,
+    )?;
+    std::fs::create_dir(&staged)
+        .with_context(|| format!("creating {} (-o)", a.output.display()))?;
+    super::write_text(
+        &staged.join(MARKER),
+        "This folder was written by `codedcam demo`; the next demo with this -o replaces it as a whole.\n",
+    )?;
+    run_in(&a, &staged)?;
+    outputs
+        .commit()
+        .with_context(|| format!("putting the demo's folder {} in place", a.output.display()))
+}
+
+/// Writes the demo into `dir` (the staging folder).
+fn run_in(a: &DemoArgs, dir: &std::path::Path) -> Result<()> {
     let truth = codedcam::scene::render(a.scene, 0, a.frames, a.size, a.size)
         .context("--frames / --size")?;
     codedcam_io::save_npy(dir.join("truth.npy"), &truth)?;
     super::save_video(&dir.join("truth.gif"), truth.view())?;
-    println!(
+    outln!(
         "scene '{}' ({} x {} x {}), bump L = {}, window M = {}; writing to {}",
         a.scene,
         a.frames,
@@ -54,12 +83,15 @@ pub fn run(a: DemoArgs) -> Result<()> {
         a.size,
         a.bump,
         a.patch,
-        dir.display()
-    );
-    println!(
+        a.output.display()
+    )?;
+    outln!(
         "{:<14} {:>7} {:>12} {:>12}",
-        "shutter", "light", "constraints", "coded mean"
-    );
+        "shutter",
+        "light",
+        "constraints",
+        "coded mean"
+    )?;
     let mut pixel_bump = None;
     for kind in ShutterKind::ALL {
         let spec = ShutterSpec {
@@ -100,13 +132,13 @@ pub fn run(a: DemoArgs) -> Result<()> {
             report.coverage.holds,
         ];
         let verdict = format!("{}/4 hold", holds.iter().filter(|&&h| h).count());
-        println!(
+        outln!(
             "{:<14} {:>6.1}% {:>12} {:>12.4}",
             kind.name(),
             100.0 * light,
             verdict,
             cap.coded.mean().unwrap_or(0.0)
-        );
+        )?;
         if kind == ShutterKind::PixelBump {
             pixel_bump = Some((op, cap.coded));
         }
@@ -115,24 +147,24 @@ pub fn run(a: DemoArgs) -> Result<()> {
         return Ok(());
     }
     let (op, coded) = pixel_bump.expect("pixel-bump is one of the shutters");
-    reconstruct(&a, &truth, &op, &coded)
+    reconstruct(a, dir, &truth, &op, &coded)
 }
 
 /// Reconstructs the pixel-bump capture with OMP (built-in dictionary) and GAP-TV and compares both.
 fn reconstruct(
     a: &DemoArgs,
+    dir: &std::path::Path,
     truth: &codedcam::video::Video,
     op: &CodedExposure,
     coded: &ndarray::Array2<f32>,
 ) -> Result<()> {
     use codedcam::solve::{gap_tv, patch_sparse};
-    let dir = &a.output;
     let dict = codedcam_io::builtin::dictionary(a.frames)
         .context("--frames: the demo's OMP uses a built-in dictionary")?;
-    println!(
+    outln!(
         "reconstructing the pixel-bump capture: OMP over the built-in {}-atom dictionary, and GAP-TV",
         dict.len()
-    );
+    )?;
     let params = a.omp.params(None);
     let (omp, info) = patch_sparse::reconstruct(op.mask(), coded.view(), &dict, &params, None)
         .context("reconstructing (OMP)")?;
@@ -142,24 +174,27 @@ fn reconstruct(
     let gap = gap.mapv(|v| v.clamp(0.0, 1.0));
     let m_omp = codedcam::metric::evaluate(truth.view(), omp.view())?;
     let m_gap = codedcam::metric::evaluate(truth.view(), gap.view())?;
-    println!(
+    outln!(
         "{:<8} {:>10} {:>8} {:>8}",
-        "method", "PSNR (dB)", "SSIM", "time"
-    );
-    println!(
+        "method",
+        "PSNR (dB)",
+        "SSIM",
+        "time"
+    )?;
+    outln!(
         "{:<8} {:>10.2} {:>8.4} {:>7.1}s",
         "OMP",
         m_omp.psnr,
         m_omp.ssim,
         info.elapsed.as_secs_f64()
-    );
-    println!(
+    )?;
+    outln!(
         "{:<8} {:>10.2} {:>8.4} {:>7.1}s",
         "GAP-TV",
         m_gap.psnr,
         m_gap.ssim,
         ginfo.elapsed.as_secs_f64()
-    );
+    )?;
     codedcam_io::save_npy(dir.join("omp.npy"), &omp)?;
     codedcam_io::save_npy(dir.join("gap-tv.npy"), &gap)?;
     codedcam_io::save_gif(
@@ -167,9 +202,9 @@ fn reconstruct(
         &[truth.view(), omp.view(), gap.view()],
         8,
     )?;
-    println!(
+    outln!(
         "wrote {0}/pixel-bump/coded.png, {0}/omp.npy, {0}/gap-tv.npy and {0}/side-by-side.gif (truth | OMP | GAP-TV)",
-        dir.display()
-    );
+        a.output.display()
+    )?;
     Ok(())
 }
