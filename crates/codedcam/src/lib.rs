@@ -20,16 +20,20 @@
 //! * [`patch`]: the patch grid, patch extraction and overlap averaging;
 //! * [`solve`]: reconstruction (the paper's per-patch sparse coding, GAP-TV);
 //! * [`prototype`]: modulator patterns, calibration from captured frames, and optics characterisation;
-//! * [`video`]: the array conventions shared by everything.
+//! * [`video`]: the array conventions shared by everything;
+//! * [`cpu`]: the processor features the SIMD kernels use, detected once, the kernel choice, the FMA peak;
+//! * [`parallel`]: the thread pool a command builds once for all its calls.
 //!
 //! The library never prints; long-running work reports through callbacks.
 //!
 
 pub mod baseline;
+pub mod cpu;
 pub mod dict;
 pub mod error;
 pub mod experiment;
 pub mod metric;
+pub mod parallel;
 pub mod patch;
 pub mod prototype;
 pub mod scene;

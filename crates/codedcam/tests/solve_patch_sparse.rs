@@ -1,6 +1,7 @@
 //! Tests of the patch-sparse (per-patch OMP) reconstruction against planted solutions and against a
 //! straightforward reference implementation written here.
 
+use codedcam::cpu::Kernel;
 use codedcam::dict::Dictionary;
 use codedcam::sensing::CodedExposure;
 use codedcam::solve::patch_sparse::{reconstruct, reconstruct_atoms_into, reconstruct_into};
@@ -524,4 +525,83 @@ fn errors_name_what_disagrees() {
         ),
         Err(Error::Shape { .. })
     ));
+}
+
+/// The kernels to test: every one this processor supports (the portable one always). A kernel named in
+/// `CODEDCAM_TEST_KERNELS` (e.g. `avx512,fp16`) that this processor lacks fails the test.
+fn kernels_under_test() -> Vec<Kernel> {
+    if let Ok(list) = std::env::var("CODEDCAM_TEST_KERNELS") {
+        for k in Kernel::parse_list(&list).expect("CODEDCAM_TEST_KERNELS") {
+            assert!(
+                k.is_supported(),
+                "CODEDCAM_TEST_KERNELS asks for the {k} kernel, but this processor lacks {}",
+                k.needs()
+            );
+        }
+    }
+    Kernel::supported()
+}
+
+/// Every kernel the processor supports, through the public API, on a problem with enough atoms (40 blocks)
+/// that the half-precision filters skip most blocks: the FMA kernels (with their filters) give bitwise the
+/// same video, for 1 and 3 threads, the portable kernel the same to rounding, and the info names the
+/// kernel that ran.
+#[test]
+fn every_kernel_gives_the_same_video() {
+    let (t, h, w) = (9, 21, 26);
+    let d = gaussian_dict(2560, t, 5, 91);
+    let mask = bump_mask(t, h, w, 3, 92);
+    let video = random_video(t, h, w, 93);
+    let coded = CodedExposure::new(mask.clone())
+        .unwrap()
+        .apply(video.view())
+        .unwrap();
+    let run = |k: Kernel, threads: usize| {
+        let p = PatchSparseParams {
+            kernel: Some(k),
+            threads: Some(threads),
+            ..PatchSparseParams::default()
+        };
+        let (v, info) = reconstruct(mask.view(), coded.view(), &d, &p, None).unwrap();
+        assert_eq!(info.kernel, k);
+        v
+    };
+    let portable = run(Kernel::Portable, 2);
+    let mut fma: Option<(Kernel, Array3<f32>)> = None;
+    for k in kernels_under_test() {
+        let v = run(k, 1);
+        assert_eq!(v, run(k, 3), "{k}: 1 and 3 threads differ");
+        let diff = max_abs_diff(&v, &portable);
+        assert!(diff < 1e-3, "{k} vs portable: {diff}");
+        if k == Kernel::Portable {
+            continue;
+        }
+        match &fma {
+            None => fma = Some((k, v)),
+            Some((k0, v0)) => assert_eq!(&v, v0, "the {k} and {k0} kernels differ"),
+        }
+    }
+}
+
+/// A kernel this processor cannot run is an error naming what it lacks, before any work.
+#[test]
+fn an_unsupported_kernel_is_an_error() {
+    let d = gaussian_dict(20, 4, 3, 95);
+    let mask = bump_mask(4, 6, 6, 2, 96);
+    let coded = Array2::<f32>::zeros((6, 6));
+    for k in Kernel::ALL {
+        let p = PatchSparseParams {
+            kernel: Some(k),
+            ..PatchSparseParams::default()
+        };
+        match reconstruct(mask.view(), coded.view(), &d, &p, None) {
+            Ok(_) => assert!(k.is_supported(), "{k} ran on a processor without it"),
+            Err(Error::Param { name, reason }) => {
+                assert!(!k.is_supported(), "{k}: {reason}");
+                assert_eq!(name, "kernel");
+                assert!(reason.contains(k.needs()), "{reason}");
+            }
+            Err(e) => panic!("{k}: unexpected error {e}"),
+        }
+    }
 }

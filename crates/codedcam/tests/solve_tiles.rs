@@ -2,6 +2,7 @@
 //! core (its halo) equals, bit for bit, the crop of the whole-image estimate over the core. This is what lets
 //! a distributed front end (the Python package's Dask path) cut an image into spatial chunks.
 
+use codedcam::cpu::Kernel;
 use codedcam::dict::Dictionary;
 use codedcam::solve::patch_sparse::{reconstruct, reconstruct_tile, Tile};
 use codedcam::solve::{PatchSparseParams, SensingPath};
@@ -39,9 +40,41 @@ fn bits_equal(a: ndarray::ArrayView3<f32>, b: ndarray::ArrayView3<f32>) -> bool 
             .all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
+/// The kernels to test: every one this processor supports (the portable one always). A kernel named in
+/// `CODEDCAM_TEST_KERNELS` (e.g. `avx512,fp16`) that this processor lacks fails the test.
+fn kernels_under_test() -> Vec<Kernel> {
+    if let Ok(list) = std::env::var("CODEDCAM_TEST_KERNELS") {
+        for k in Kernel::parse_list(&list).expect("CODEDCAM_TEST_KERNELS") {
+            assert!(
+                k.is_supported(),
+                "CODEDCAM_TEST_KERNELS asks for the {k} kernel, but this processor lacks {}",
+                k.needs()
+            );
+        }
+    }
+    Kernel::supported()
+}
+
+/// [`check_tiles_with`] for every kernel under test.
+fn check_tiles(
+    mask: &Array3<f32>,
+    dict: &Dictionary,
+    params: &PatchSparseParams,
+    cuts_y: &[usize],
+    cuts_x: &[usize],
+) {
+    for kernel in kernels_under_test() {
+        let p = PatchSparseParams {
+            kernel: Some(kernel),
+            ..params.clone()
+        };
+        check_tiles_with(mask, dict, &p, cuts_y, cuts_x);
+    }
+}
+
 /// Reconstructs every core of a `rows × cols` split of the image from its halo tile and compares with the
 /// whole-image estimate.
-fn check_tiles(
+fn check_tiles_with(
     mask: &Array3<f32>,
     dict: &Dictionary,
     params: &PatchSparseParams,
@@ -82,8 +115,9 @@ fn check_tiles(
             let want = whole.slice(s![.., c0y..c1y, c0x..c1x]);
             assert!(
                 bits_equal(core, want),
-                "core rows {c0y}..{c1y}, cols {c0x}..{c1x} differs from the whole-image estimate (stride {})",
-                params.stride
+                "core rows {c0y}..{c1y}, cols {c0x}..{c1x} differs from the whole-image estimate (stride {}, {:?} kernel)",
+                params.stride,
+                params.kernel
             );
         }
     }

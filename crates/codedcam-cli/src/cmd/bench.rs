@@ -1,7 +1,10 @@
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
+use codedcam::cpu::{fma_peak, model_name, Features, FmaPeak};
 use codedcam::dict::ksvd::{bench_iteration, random_patches};
-use codedcam::solve::bench::{reconstruct_case, BenchCase, REFERENCE_PEAK_GFLOPS};
+use codedcam::parallel::{current_threads, with_threads};
+use codedcam::solve::bench::{reconstruct_case, BenchCase};
+use std::time::Duration;
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -10,6 +13,18 @@ pub enum BenchCommand {
     Reconstruct(ReconstructBench),
     /// Time one K-SVD iteration: by default 100 000 random 7x7x9 patches, 1 000 atoms, sparsity 8
     Train(TrainBench),
+    /// Measure this machine's f32 multiply-add peak (widest FMA, registers only) on 1 thread and on all
+    Peak(PeakBench),
+}
+
+#[derive(Debug, Args)]
+pub struct PeakBench {
+    /// Threads of the "all threads" figure [default: all cores]
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Seconds per figure (the best of repetitions is kept)
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    seconds: f64,
 }
 
 #[derive(Debug, Args)]
@@ -35,6 +50,9 @@ pub struct ReconstructBench {
     /// Bump length L of the mask
     #[arg(long, value_name = "L")]
     bump: Option<usize>,
+    /// Skip the FMA-peak probe (run before and after the reconstruction, about 1 s each)
+    #[arg(long)]
+    no_peak: bool,
 }
 
 #[derive(Debug, Args)]
@@ -50,23 +68,83 @@ pub struct TrainBench {
     atoms: Option<usize>,
 }
 
+/// Seconds of CPU time (user + system) this process has used so far (Linux; `None` elsewhere).
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces): utime is the 14th
+    // field, stime the 15th, in clock ticks (100 per second on Linux).
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+fn peak_line(p: &FmaPeak) -> String {
+    format!(
+        "{:.1} GFLOP/s on {} thread{} ({})",
+        p.gflops,
+        p.threads,
+        if p.threads == 1 { "" } else { "s" },
+        p.probe
+    )
+}
+
+fn machine_line() -> String {
+    format!(
+        "CPU: {} [{}]",
+        model_name().unwrap_or_else(|| "unknown model".to_string()),
+        Features::get().names()
+    )
+}
+
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
+        BenchCommand::Peak(a) => {
+            if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 600.0) {
+                anyhow::bail!("--seconds must be in (0, 600], got {}", a.seconds);
+            }
+            let all = match a.threads {
+                Some(0) => anyhow::bail!("--threads must be at least 1"),
+                Some(n) => n,
+                None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            };
+            let d = Duration::from_secs_f64(a.seconds);
+            println!("{}", machine_line());
+            let one = fma_peak(1, d);
+            println!("f32 FMA peak: {}", peak_line(&one));
+            if all > 1 {
+                let many = fma_peak(all, d);
+                println!("f32 FMA peak: {}", peak_line(&many));
+            }
+        }
         BenchCommand::Reconstruct(a) => {
             let mut case = if a.quick {
                 BenchCase::quick()
             } else {
                 BenchCase::paper()
             };
-            case.params.threads = a.threads;
             case.width = a.width.unwrap_or(case.width);
             case.height = a.height.unwrap_or(case.height);
             case.frames = a.frames.unwrap_or(case.frames);
             case.atoms = a.atoms.unwrap_or(case.atoms);
             case.bump = a.bump.unwrap_or(case.bump);
-            let (r, info) = reconstruct_case(&case, None).context("running the benchmark case")?;
+            // One pool for the whole command: the probes and the reconstruction run on the same threads.
+            let no_peak = a.no_peak;
+            let (r, info, peaks, cpu) = with_threads(a.threads, || -> Result<_> {
+                let threads = current_threads();
+                let probe = || (!no_peak).then(|| fma_peak(threads, Duration::from_millis(700)));
+                let before = probe();
+                let cpu0 = cpu_seconds();
+                let (r, info) =
+                    reconstruct_case(&case, None).context("running the benchmark case")?;
+                let cpu = cpu0.zip(cpu_seconds()).map(|(a, b)| b - a);
+                let after = probe();
+                Ok((r, info, before.zip(after), cpu))
+            })
+            .context("--threads")??;
+            println!("{}", machine_line());
             println!(
-                "reconstruct {}x{} T={} K={} M={} L={} stride {} sparsity {} ({:?})",
+                "reconstruct {}x{} T={} K={} M={} L={} stride {} sparsity {} ({:?}, {} kernel)",
                 case.width,
                 case.height,
                 case.frames,
@@ -75,18 +153,39 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 case.bump,
                 case.params.stride,
                 case.params.sparsity,
-                info.sensing
+                info.sensing,
+                info.kernel
             );
             println!(
                 "  {} patches in {:.2} s ({:.0} patches/s; set-up {:.2} s), {:.2} atoms/patch",
                 r.patches, r.seconds, r.patches_per_second, r.setup_seconds, r.mean_atoms
             );
+            if let Some(c) = cpu {
+                println!(
+                    "  CPU time {:.2} s (set-up included; {:.2} cores busy on average)",
+                    c,
+                    c / (r.seconds + r.setup_seconds)
+                );
+            }
             println!(
-                "  correlations {:.3} TFLOP, {:.1} GFLOP/s = {:.1} % of {REFERENCE_PEAK_GFLOPS} GFLOP/s",
+                "  effective rate: the brute-force sweep's {:.3} TFLOP of correlations / wall time = {:.1} GFLOP/s",
                 r.correlation_flops / 1e12,
                 r.gflops,
-                100.0 * r.fraction_of_peak
             );
+            if let Some((before, after)) = peaks {
+                // The higher of the two probes: the fraction is then a lower bound.
+                let peak = before.gflops.max(after.gflops);
+                println!(
+                    "  = {:.1} % of this machine's f32 FMA peak measured in this run ({:.1} GFLOP/s on {} threads; \
+                     {:.1} before, {:.1} after; {})",
+                    100.0 * r.gflops / peak,
+                    peak,
+                    before.threads,
+                    before.gflops,
+                    after.gflops,
+                    before.probe
+                );
+            }
         }
         BenchCommand::Train(a) => {
             let (frames, default_atoms) = if a.large { (36, 10_000) } else { (9, 1000) };

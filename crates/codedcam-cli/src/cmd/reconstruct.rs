@@ -219,7 +219,8 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         tv_weight: a.tv_weight,
         tv_weight_final: a.tv_weight_final,
         clip: !a.no_clip,
-        ..a.omp.options(a.threads)
+        // The pool is built once for the command, below, not per library call.
+        ..a.omp.options(None)
     };
     options.validate(solver).context(match solver {
         Solver::Omp => "--sparsity / --tolerance / --stride",
@@ -236,15 +237,18 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
             bar.set_message(p.stage);
         }
     };
-    let (estimate, info) = method::reconstruct(
-        solver,
-        &mask,
-        coded.view(),
-        dict.as_ref(),
-        &options,
-        None,
-        Some(&observer),
-    )
+    let (estimate, info) = codedcam::parallel::with_threads(a.threads, || {
+        method::reconstruct(
+            solver,
+            &mask,
+            coded.view(),
+            dict.as_ref(),
+            &options,
+            None,
+            Some(&observer),
+        )
+    })
+    .context("--threads")?
     .with_context(|| format!("reconstructing ({})", solver_context(solver)))?;
     bar.finish_and_clear();
     match info {

@@ -73,17 +73,10 @@ pub(crate) fn gram(a: &[f32], k: usize, n: usize) -> Vec<f32> {
     g
 }
 
-/// True when the AVX2 + FMA kernels can run (checked once by the standard library, then cached).
+/// True when the AVX2 + FMA kernels can run (the library's one detection, [`crate::cpu::Features`]).
 #[inline]
 fn fast_x86() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::cpu::Features::get().avx2_fma
 }
 
 /// Multiply-add: fused where the FMA kernels are compiled in (`FMA = true`), plain otherwise (without the FMA
@@ -154,6 +147,7 @@ fn argmax_abs_body(a: &[f32]) -> (usize, f32) {
     b
 }
 
+/// [`dot`] compiled for AVX2 + FMA (safe to call only where they are available, hence the `unsafe` call).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn dot_avx2(a: &[f32], b: &[f32]) -> f32 {

@@ -1,0 +1,691 @@
+//! The lock-step OMP driver: bands of patch rows advance through OMP together, each step one correlation
+//! sweep over the atom blocks ([`super::kernels`], [`super::filter`]) and one least-squares update per
+//! patch; the patch estimates are summed into strips and the strips into the video in an order fixed by the
+//! patch grid.
+
+use super::filter::Acc16;
+use super::filter::{HalfBuffers, HalfInputs};
+use super::kernels::{axpy, prefetch, Isa, Pass, Roots};
+use super::table::{LineBuf, Rows};
+use super::{NeverOpen, Observer, Progress, SensingPath, Tolerance, BK, MIN_COLUMN_NORM_SQ};
+use crate::patch::{average_in_place, PatchGrid};
+use ndarray::{ArrayView2, ArrayView3, ArrayViewMut3};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Patches solved in lock-step per band (rounded up to whole rows of patches).
+const BAND_PATCHES: usize = 512;
+/// Largest number of patch rows in a band.
+const MAX_BAND_ROWS: usize = 16;
+
+/// One reconstruction: the inputs, the settings and the sensing rows built for them.
+pub(crate) struct Problem<'a> {
+    pub(crate) mask: ArrayView3<'a, f32>,
+    pub(crate) coded: ArrayView2<'a, f32>,
+    pub(crate) atoms: ArrayView2<'a, f32>,
+    pub(crate) m: usize,
+    pub(crate) n: usize,
+    pub(crate) nb: usize,
+    pub(crate) sparsity: usize,
+    pub(crate) tolerance: Tolerance,
+    pub(crate) interval: usize,
+    pub(crate) isa: Isa,
+    pub(crate) rows: Rows,
+    /// Pattern index per pixel (table path only), row-major `(H, W)`.
+    pub(crate) pattern_of: Vec<u32>,
+    pub(crate) never_open: Option<NeverOpen>,
+}
+
+/// What the driver counted.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct Stats {
+    pub(crate) atoms: u64,
+    pub(crate) passes: u64,
+}
+
+impl<'a> Problem<'a> {
+    /// How the sensing rows are formed.
+    pub(crate) fn path(&self) -> SensingPath {
+        match &self.rows {
+            Rows::Table { patterns, .. } => SensingPath::Table {
+                patterns: *patterns,
+            },
+            Rows::Direct { .. } => SensingPath::Direct,
+        }
+    }
+
+    /// Solves every patch and writes the averaged video into `out`.
+    ///
+    /// The sum behind each pixel's average is formed in an order fixed by the patch grid alone: the estimates
+    /// of one row of patches are added left to right into a strip of that row (starting from zero), and the
+    /// strips are added top to bottom into `out`. A pixel's sum therefore involves only the patches that
+    /// cover it, in the same order, whatever the image around it: the estimate of a tile that holds every
+    /// patch covering its core is bitwise that of the whole image there (see [`reconstruct_tile`]). Bands of
+    /// rows are solved in parallel; the strips are added in order, sub-frames in parallel.
+    pub(crate) fn solve(
+        &self,
+        grid: &PatchGrid,
+        observer: Option<Observer<'_>>,
+        mut out: ArrayViewMut3<'_, f32>,
+    ) -> Stats {
+        let (t, _h, w) = self.mask.dim();
+        let m = self.m;
+        out.fill(0.0);
+        let rows = grid.rows();
+        let ncols = grid.cols().len();
+        let total = grid.len();
+        let done = AtomicUsize::new(0);
+        // Bands of patch rows solved in lock-step (more patches share each block of the table).
+        let band = BAND_PATCHES.div_ceil(ncols).clamp(1, MAX_BAND_ROWS);
+        let bands: Vec<&[usize]> = rows.chunks(band).collect();
+        // Bands per parallel step: enough that a thread seldom waits for the slowest band of a step.
+        let chunk = (8 * rayon::current_num_threads()).max(1);
+        let mut stats = Stats::default();
+        let row_len = t * m * w;
+        // Scratch and strips are reused from band to band: allocating them anew each time costs page faults
+        // wherever large allocations go straight to mmap (e.g. with MALLOC_TRIM_THRESHOLD_ set, as Dask
+        // workers do).
+        let scratches: std::sync::Mutex<Vec<Scratch>> = std::sync::Mutex::new(Vec::new());
+        let take = || {
+            scratches
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .pop()
+                .unwrap_or_else(|| Scratch::new(self, band * ncols))
+        };
+        let give = |s: Scratch| scratches.lock().unwrap_or_else(|e| e.into_inner()).push(s);
+        let mut spare: Vec<Vec<f32>> = Vec::new();
+        for band_chunk in bands.chunks(chunk) {
+            let mut strips: Vec<Vec<f32>> = (0..band_chunk.len())
+                .map(|_| spare.pop().unwrap_or_default())
+                .collect();
+            let band_stats: Vec<Stats> = band_chunk
+                .par_iter()
+                .zip(strips.par_iter_mut())
+                .map(|(ys, strip)| {
+                    // One strip (T, M, W) per row of patches.
+                    strip.clear();
+                    strip.resize(ys.len() * row_len, 0.0);
+                    let mut scratch = take();
+                    let st = self.solve_band(grid, ys, &mut scratch, strip);
+                    give(scratch);
+                    let np = ys.len() * ncols;
+                    let before = done.fetch_add(np, Ordering::Relaxed);
+                    let now = before + np;
+                    if let Some(obs) = observer {
+                        if now / self.interval > before / self.interval || now == total {
+                            obs(Progress { done: now, total });
+                        }
+                    }
+                    st
+                })
+                .collect();
+            for st in &band_stats {
+                stats.atoms += st.atoms;
+                stats.passes += st.passes;
+            }
+            out.axis_iter_mut(ndarray::Axis(0))
+                .into_par_iter()
+                .enumerate()
+                .for_each(|(ti, mut frame)| {
+                    for (ys, strip) in band_chunk.iter().zip(&strips) {
+                        for (r, &y0) in ys.iter().enumerate() {
+                            for y in 0..m {
+                                let base = r * row_len + (ti * m + y) * w;
+                                let src = &strip[base..base + w];
+                                let mut dst = frame.row_mut(y0 + y);
+                                for (d, s) in dst.iter_mut().zip(src) {
+                                    *d += *s;
+                                }
+                            }
+                        }
+                    }
+                });
+            spare.extend(strips);
+        }
+        average_in_place(out, &grid.coverage());
+        stats
+    }
+
+    /// Solves the patches of the rows `ys` (a band), adding each row's estimates into its strip
+    /// `(T, M, W)` of `strips` (one after the other, in the order of `ys`).
+    fn solve_band(
+        &self,
+        grid: &PatchGrid,
+        ys: &[usize],
+        s: &mut Scratch,
+        strips: &mut [f32],
+    ) -> Stats {
+        let n = self.n;
+        let m = self.m;
+        let cols = grid.cols();
+        let nc = cols.len();
+        let mut stats = Stats::default();
+        let row_len = strips.len() / ys.len();
+        match &self.rows {
+            Rows::Table {
+                table,
+                half,
+                fp16,
+                patterns,
+            } => {
+                let np = *patterns;
+                let w = self.mask.dim().2;
+                for (r, &y0) in ys.iter().enumerate() {
+                    for (c, &x0) in cols.iter().enumerate() {
+                        let p = r * nc + c;
+                        for y in 0..m {
+                            for x in 0..m {
+                                let pat = self.pattern_of[(y0 + y) * w + x0 + x] as usize;
+                                s.offs[p * n + y * m + x] =
+                                    ((y * m + x) * np + pat) as u32 * BK as u32;
+                            }
+                        }
+                        self.init_patch(s, p, y0, x0);
+                    }
+                }
+                let bstride = n * np * BK;
+                stats = self.omp_group(s, ys.len() * nc, table, half, *fp16, bstride);
+                for (r, strip) in strips.chunks_mut(row_len).enumerate() {
+                    for (c, &x0) in cols.iter().enumerate() {
+                        self.add_estimate(s, r * nc + c, x0, strip);
+                    }
+                }
+            }
+            Rows::Direct { dt } => {
+                for (&y0, strip) in ys.iter().zip(strips.chunks_mut(row_len)) {
+                    for &x0 in cols.iter() {
+                        self.build_direct(dt, s, y0, x0);
+                        for j in 0..n {
+                            s.offs[j] = (j * BK) as u32;
+                        }
+                        self.init_patch(s, 0, y0, x0);
+                        let rows_buf = std::mem::take(&mut s.direct);
+                        let st = self.omp_group(s, 1, &rows_buf, &[], false, n * BK);
+                        s.direct = rows_buf;
+                        stats.atoms += st.atoms;
+                        stats.passes += st.passes;
+                        self.add_estimate(s, 0, x0, strip);
+                    }
+                }
+            }
+        }
+        stats
+    }
+
+    /// Adds the estimate `D·α` of the patch in slot `p` (at column `x0`) into its row's strip `(T, M, W)`.
+    fn add_estimate(&self, s: &mut Scratch, p: usize, x0: usize, strip: &mut [f32]) {
+        let n = self.n;
+        let m = self.m;
+        let t = self.mask.dim().0;
+        let w = strip.len() / (t * m);
+        let cap = self.sparsity;
+        let est = &mut s.est;
+        est.iter_mut().for_each(|v| *v = 0.0);
+        let nsel = s.nsel[p] as usize;
+        for i in 0..nsel {
+            let kk = s.sel[p * cap + i] as usize;
+            let a = s.alpha[p * cap + i] as f32;
+            // The next atom (a few KiB of a dictionary larger than the caches) is brought in meanwhile.
+            if i + 1 < nsel {
+                if let Some(x) = self.atoms.row(s.sel[p * cap + i + 1] as usize).as_slice() {
+                    for v in x.iter().step_by(16) {
+                        prefetch(v);
+                    }
+                }
+            }
+            let atom = self.atoms.row(kk);
+            match atom.as_slice() {
+                Some(x) => axpy(self.isa, a, x, est),
+                None => {
+                    for (e, &d) in est.iter_mut().zip(atom.iter()) {
+                        *e += a * d;
+                    }
+                }
+            }
+        }
+        for ti in 0..t {
+            for y in 0..m {
+                let base = (ti * m + y) * w + x0;
+                let dst = &mut strip[base..base + m];
+                let src = &est[ti * n + y * m..ti * n + y * m + m];
+                for (d, v) in dst.iter_mut().zip(src) {
+                    *d += *v;
+                }
+            }
+        }
+    }
+
+    /// Computes the patch's rows of `A_p` into `s.direct` (`[b][j][lane]`).
+    fn build_direct(&self, dt: &[f32], s: &mut Scratch, y0: usize, x0: usize) {
+        let (t, _, _) = self.mask.dim();
+        let n = self.n;
+        let m = self.m;
+        let buf = &mut s.direct;
+        buf.iter_mut().for_each(|v| *v = 0.0);
+        for y in 0..m {
+            for x in 0..m {
+                let j = y * m + x;
+                for ti in 0..t {
+                    let sv = self.mask[[ti, y0 + y, x0 + x]];
+                    if sv == 0.0 {
+                        continue;
+                    }
+                    for b in 0..self.nb {
+                        let src = &dt[((b * t + ti) * n + j) * BK..((b * t + ti) * n + j + 1) * BK];
+                        let dst = &mut buf[(b * n + j) * BK..(b * n + j + 1) * BK];
+                        for (d, v) in dst.iter_mut().zip(src) {
+                            *d += sv * *v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn init_patch(&self, s: &mut Scratch, p: usize, y0: usize, x0: usize) {
+        let n = self.n;
+        let m = self.m;
+        let mut nsq = 0f64;
+        for y in 0..m {
+            for x in 0..m {
+                let v = self.coded[[y0 + y, x0 + x]];
+                s.y[p * n + y * m + x] = v;
+                s.r[p * n + y * m + x] = v;
+                nsq += (v as f64) * (v as f64);
+            }
+        }
+        s.eps[p] = self.tolerance.epsilon(nsq);
+        s.nsel[p] = 0;
+        s.rnorm[p] = nsq;
+    }
+
+    /// Runs OMP in lock-step for patches `0..g` of the scratch, whose rows are at `blocks[b·bstride + offs]`.
+    fn omp_group(
+        &self,
+        s: &mut Scratch,
+        g: usize,
+        blocks: &[f32],
+        half: &[u16],
+        fp16: bool,
+        bstride: usize,
+    ) -> Stats {
+        let n = self.n;
+        let cap = self.sparsity;
+        let mut stats = Stats::default();
+        s.active.clear();
+        for p in 0..g {
+            if s.rnorm[p] > s.eps[p] && s.rnorm[p] > 0.0 {
+                s.active.push(p as u32);
+            }
+        }
+        let mut first = true;
+        while !s.active.is_empty() {
+            for &p in &s.active {
+                s.best[p as usize] = (0.0, u32::MAX);
+            }
+            stats.passes += s.active.len() as u64;
+            let pass = Pass {
+                g: s.g,
+                blocks,
+                bstride,
+                nb: self.nb,
+                n,
+                cap,
+                offs: &s.offs,
+                r: &s.r,
+                sel: &s.sel,
+                nsel: &s.nsel,
+                active: &s.active,
+            };
+            #[cfg(target_arch = "x86_64")]
+            let half_sweep = !first && !half.is_empty();
+            #[cfg(not(target_arch = "x86_64"))]
+            let half_sweep = false;
+            if half_sweep && self.isa == Isa::Avx2 {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `half` is only built for the AVX2 kernel when AVX2, FMA and F16C were checked.
+                unsafe {
+                    pass.run_avx2_half(
+                        HalfInputs {
+                            half,
+                            r16: &[],
+                            offs_act: &[],
+                            rnorm: &s.rnorm,
+                            invn: &s.invn,
+                            sinvn: &s.sinvn,
+                            smax: &s.smax,
+                            sinv16: &[],
+                            rn: &[],
+                        },
+                        &mut s.best,
+                        &mut s.bup,
+                        &mut s.lb,
+                        &mut s.cands,
+                    )
+                };
+            } else if half_sweep {
+                #[cfg(target_arch = "x86_64")]
+                if fp16 {
+                    // SAFETY: `half` is only built for the AVX-512 kernels, when AVX-512F was checked, and
+                    // `fp16` only for the AVX512-FP16 kernel, when AVX512-FP16 and AVX512-BW were.
+                    unsafe {
+                        super::kernels::fp16::half_residuals(
+                            &s.active,
+                            n,
+                            &s.r,
+                            &s.rnorm,
+                            &s.offs,
+                            &mut s.r16,
+                            &mut s.offs_act,
+                            &mut s.rn,
+                        );
+                        pass.run_avx512_half::<true>(
+                            HalfInputs {
+                                half,
+                                r16: &s.r16,
+                                offs_act: &s.offs_act,
+                                rnorm: &s.rnorm,
+                                invn: &s.invn,
+                                sinvn: &s.sinvn,
+                                smax: &s.smax,
+                                sinv16: &s.sinv16,
+                                rn: &s.rn,
+                            },
+                            &mut s.best,
+                            &mut s.bup,
+                            &mut s.lb,
+                            HalfBuffers {
+                                cands: &mut s.cands,
+                                acc16: &mut s.acc16,
+                                out16: &mut s.out16,
+                                out32: &mut s.out32,
+                            },
+                        )
+                    };
+                } else {
+                    // SAFETY: `half` is built for the AVX-512 kernels only when AVX-512F was checked.
+                    unsafe {
+                        pass.run_avx512_half::<false>(
+                            HalfInputs {
+                                half,
+                                r16: &[],
+                                offs_act: &[],
+                                rnorm: &s.rnorm,
+                                invn: &s.invn,
+                                sinvn: &s.sinvn,
+                                smax: &s.smax,
+                                sinv16: &[],
+                                rn: &[],
+                            },
+                            &mut s.best,
+                            &mut s.bup,
+                            &mut s.lb,
+                            HalfBuffers {
+                                cands: &mut s.cands,
+                                acc16: &mut [],
+                                out16: &mut [],
+                                out32: &mut [],
+                            },
+                        )
+                    };
+                }
+            } else {
+                // The first sweep also fills the square roots of the norms that the half-precision sweeps
+                // read (while each block's norms are in the cache).
+                let roots = Roots {
+                    full: &mut s.sinvn,
+                    half: &mut s.sinv16,
+                    smax: &mut s.smax,
+                };
+                pass.run(self.isa, first, &mut s.best, &mut s.invn, roots);
+            }
+            first = false;
+            // OMP update for every active patch.
+            // The selected columns are read from tables far larger than the caches: their rows are
+            // prefetched a few patches ahead. The patches that go on are kept in place, in order (slot
+            // `kept <= i`, so the entries still to be read are untouched).
+            let mut active = std::mem::take(&mut s.active);
+            let mut kept = 0;
+            for i in 0..active.len() {
+                if let Some(&q) = active.get(i + 4) {
+                    let kk = s.best[q as usize].1;
+                    if kk != u32::MAX {
+                        let (b, lane) = (kk as usize / BK, kk as usize % BK);
+                        let q = q as usize;
+                        for &o in &s.offs[q * n..(q + 1) * n] {
+                            prefetch(&blocks[b * bstride + o as usize + lane]);
+                        }
+                    }
+                }
+                let p = active[i];
+                if self.omp_update(s, p as usize, blocks, bstride) {
+                    active[kept] = p;
+                    kept += 1;
+                }
+            }
+            active.truncate(kept);
+            s.active = active;
+        }
+        for p in 0..g {
+            stats.atoms += s.nsel[p] as u64;
+        }
+        stats
+    }
+
+    /// Adds the best atom of patch `p` (if any), re-solves the least squares, updates the residual. Returns
+    /// whether the patch goes on.
+    #[allow(clippy::needless_range_loop)] // triangular solves read clearer with indices
+    fn omp_update(&self, s: &mut Scratch, p: usize, blocks: &[f32], bstride: usize) -> bool {
+        let n = self.n;
+        let cap = self.sparsity;
+        let (score, kk) = s.best[p];
+        let i = s.nsel[p] as usize;
+        if kk == u32::MAX || score as f64 <= 1e-12 * s.rnorm[p] {
+            return false;
+        }
+        let kk = kk as usize;
+        let (b, lane) = (kk / BK, kk % BK);
+        // The column, normalised, in f64.
+        let col = &mut s.cols[(p * cap + i) * n..(p * cap + i + 1) * n];
+        let mut nu2 = 0f64;
+        for j in 0..n {
+            let v = blocks[b * bstride + s.offs[p * n + j] as usize + lane] as f64;
+            col[j] = v;
+            nu2 += v * v;
+        }
+        if nu2 <= MIN_COLUMN_NORM_SQ as f64 {
+            return false;
+        }
+        let nu = nu2.sqrt();
+        col.iter_mut().for_each(|v| *v /= nu);
+        // Cholesky update: L w = Â_Iᵀ â, d = 1 - wᵀw.
+        let lbase = p * cap * cap;
+        let cols_p = &s.cols[p * cap * n..(p * cap + i + 1) * n];
+        let (prev, newc) = cols_p.split_at(i * n);
+        let mut wsq = 0f64;
+        for a in 0..i {
+            let g: f64 = prev[a * n..(a + 1) * n]
+                .iter()
+                .zip(newc)
+                .map(|(x, y)| x * y)
+                .sum();
+            let mut v = g;
+            for c in 0..a {
+                v -= s.chol[lbase + a * cap + c] * s.chol[lbase + i * cap + c];
+            }
+            v /= s.chol[lbase + a * cap + a];
+            s.chol[lbase + i * cap + a] = v;
+            wsq += v * v;
+        }
+        let d = 1.0 - wsq;
+        if d <= 1e-10 {
+            return false;
+        }
+        s.chol[lbase + i * cap + i] = d.sqrt();
+        let ybase = p * n;
+        let rhs: f64 = newc
+            .iter()
+            .zip(&s.y[ybase..ybase + n])
+            .map(|(c, &y)| c * y as f64)
+            .sum();
+        s.rhs[p * cap + i] = rhs;
+        s.sel[p * cap + i] = kk as u32;
+        s.nu[p * cap + i] = nu;
+        s.invn[(b * s.g + p) * BK + lane] = 0.0;
+        if let Some(v) = s.sinvn.get_mut((b * s.g + p) * BK + lane) {
+            *v = 0.0;
+        }
+        if let Some(v) = s.sinv16.get_mut((b * s.g + p) * BK + lane) {
+            *v = 0;
+        }
+        let nsel = i + 1;
+        s.nsel[p] = nsel as u8;
+        // Solve L Lᵀ γ = rhs.
+        let gam = &mut s.gamma[..nsel];
+        for a in 0..nsel {
+            let mut v = s.rhs[p * cap + a];
+            for c in 0..a {
+                v -= s.chol[lbase + a * cap + c] * gam[c];
+            }
+            gam[a] = v / s.chol[lbase + a * cap + a];
+        }
+        for a in (0..nsel).rev() {
+            let mut v = gam[a];
+            for c in a + 1..nsel {
+                v -= s.chol[lbase + c * cap + a] * gam[c];
+            }
+            gam[a] = v / s.chol[lbase + a * cap + a];
+        }
+        // Residual.
+        let mut rn = 0f64;
+        let cols_p = &s.cols[p * cap * n..(p * cap + nsel) * n];
+        for j in 0..n {
+            let mut v = s.y[ybase + j] as f64;
+            for a in 0..nsel {
+                v -= gam[a] * cols_p[a * n + j];
+            }
+            s.r[ybase + j] = v as f32;
+            rn += v * v;
+        }
+        s.rnorm[p] = rn;
+        for a in 0..nsel {
+            s.alpha[p * cap + a] = gam[a] / s.nu[p * cap + a];
+        }
+        nsel < cap && rn > s.eps[p]
+    }
+}
+
+/// Per-thread working memory, reused across rows of patches.
+pub(crate) struct Scratch {
+    offs: Vec<u32>,
+    y: Vec<f32>,
+    r: Vec<f32>,
+    /// The residuals of the active patches scaled to unit norm, in IEEE half precision, each value twice
+    /// (one 32-bit broadcast fills a vector), `[active patch][j]` (the AVX512-FP16 sweep).
+    r16: Vec<u32>,
+    /// The row offsets `offs` of the active patches, `[active patch][j]` (the AVX512-FP16 sweep).
+    offs_act: Vec<u32>,
+    /// Per active patch, its 64 half-precision partial correlations with the block in use (the AVX512-FP16
+    /// sweep).
+    acc16: Vec<Acc16>,
+    /// Per (block, active patch), `[block][active]`: an upper bound on the block's best score
+    /// (half-precision sweeps).
+    bup: Vec<f32>,
+    /// Per active patch: a lower bound on the best score of the sweep.
+    lb: Vec<f32>,
+    eps: Vec<f64>,
+    rnorm: Vec<f64>,
+    nsel: Vec<u8>,
+    sel: Vec<u32>,
+    alpha: Vec<f64>,
+    nu: Vec<f64>,
+    rhs: Vec<f64>,
+    cols: Vec<f64>,
+    chol: Vec<f64>,
+    gamma: Vec<f64>,
+    best: Vec<(f32, u32)>,
+    /// Inverse squared column norms `1/ν²`, `[block][patch][lane]` (0 for invisible or selected atoms).
+    invn: LineBuf<f32>,
+    /// `√invn`, filled after the first sweep for the half-precision sweeps.
+    sinvn: LineBuf<f32>,
+    /// `√invn` in half precision (the AVX512-FP16 sweep, instead of `sinvn`).
+    sinv16: LineBuf<u16>,
+    /// The largest `√invn` of each (block, patch), `[block][patch]`, filled with `sinvn` or `sinv16`.
+    smax: Vec<f32>,
+    /// `‖r‖` per active patch (the AVX512-FP16 sweep).
+    rn: Vec<f32>,
+    /// Per active patch, the largest approximate normalised correlation of the block in use, in half
+    /// precision and in f32 (the AVX512-FP16 sweep; padded to whole vectors).
+    out16: Vec<u16>,
+    out32: Vec<f32>,
+    /// Patches in the current group (the stride of `invn`).
+    g: usize,
+    active: Vec<u32>,
+    /// The blocks to recompute exactly in a half-precision sweep.
+    cands: Vec<(u32, u32)>,
+    est: Vec<f32>,
+    direct: LineBuf<f32>,
+}
+
+impl Scratch {
+    fn new(pb: &Problem<'_>, g: usize) -> Self {
+        let n = pb.n;
+        let cap = pb.sparsity;
+        let t = pb.mask.dim().0;
+        let direct = match pb.rows {
+            Rows::Direct { .. } => LineBuf::<f32>::zeroed(pb.nb * n * BK),
+            Rows::Table { .. } => LineBuf::default(),
+        };
+        Scratch {
+            offs: vec![0; g * n],
+            y: vec![0.0; g * n],
+            r: vec![0.0; g * n],
+            r16: vec![0; g * n],
+            offs_act: vec![0; g * n],
+            acc16: vec![Acc16([0; BK]); g],
+            bup: vec![0.0; g * pb.nb],
+            lb: vec![0.0; g],
+            eps: vec![0.0; g],
+            rnorm: vec![0.0; g],
+            nsel: vec![0; g],
+            sel: vec![0; g * cap],
+            alpha: vec![0.0; g * cap],
+            nu: vec![0.0; g * cap],
+            rhs: vec![0.0; g * cap],
+            cols: vec![0.0; g * cap * n],
+            chol: vec![0.0; g * cap * cap],
+            gamma: vec![0.0; cap],
+            best: vec![(0.0, u32::MAX); g],
+            invn: LineBuf::<f32>::zeroed(g * pb.nb * BK),
+            sinvn: match pb.rows {
+                Rows::Table {
+                    ref half,
+                    fp16: false,
+                    ..
+                } if !half.is_empty() => LineBuf::<f32>::zeroed(g * pb.nb * BK),
+                _ => LineBuf::default(),
+            },
+            sinv16: match pb.rows {
+                Rows::Table {
+                    ref half,
+                    fp16: true,
+                    ..
+                } if !half.is_empty() => LineBuf::<u16>::zeroed(g * pb.nb * BK),
+                _ => LineBuf::default(),
+            },
+            rn: vec![0.0; g],
+            out16: vec![0; g.next_multiple_of(16)],
+            out32: vec![0.0; g.next_multiple_of(16)],
+            smax: match pb.rows {
+                Rows::Table { ref half, .. } if !half.is_empty() => vec![0f32; g * pb.nb],
+                _ => Vec::new(),
+            },
+            g,
+            active: Vec::with_capacity(g),
+            cands: Vec::new(),
+            est: vec![0.0; t * n],
+            direct,
+        }
+    }
+}

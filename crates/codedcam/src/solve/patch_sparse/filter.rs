@@ -1,0 +1,231 @@
+//! The half-precision filter of the later sweeps: phase 1 bounds, from a half-precision copy of the table,
+//! every block's best score from above and the sweep's best score from below, with rigorous error bounds;
+//! phase 2 recomputes exactly in f32, in block order, only the blocks that may hold the best atom, so the
+//! selected atoms, and the result, are bitwise those of the f32 kernel.
+
+use super::kernels::{block_correlations, prefetch, update_best, Pass};
+use super::BK;
+use rayon::prelude::*;
+
+/// The read-only inputs of a half-precision sweep.
+#[derive(Clone, Copy)]
+pub(crate) struct HalfInputs<'a> {
+    /// The table in half precision.
+    pub(crate) half: &'a [u16],
+    /// The unit-norm residuals of the active patches in half precision, each value twice, `[active][j]`
+    /// (AVX512-FP16 only, else empty).
+    pub(crate) r16: &'a [u32],
+    /// The row offsets of the active patches, `[active][j]` (AVX512-FP16 only, else empty).
+    pub(crate) offs_act: &'a [u32],
+    /// Squared residual norms.
+    pub(crate) rnorm: &'a [f64],
+    /// Inverse squared column norms.
+    pub(crate) invn: &'a [f32],
+    /// Their square roots.
+    pub(crate) sinvn: &'a [f32],
+    /// The largest square root per (block, patch).
+    pub(crate) smax: &'a [f32],
+    /// The square roots in half precision, `[block][patch][lane]` (AVX512-FP16 only, else empty).
+    pub(crate) sinv16: &'a [u16],
+    /// `‖r‖` of the active patches (AVX512-FP16 only, else empty).
+    pub(crate) rn: &'a [f32],
+}
+
+/// The per-thread buffers of a half-precision sweep (all but `cands` only for the AVX512-FP16 one).
+pub(crate) struct HalfBuffers<'a> {
+    /// The (block, active patch) pairs to recompute exactly (every half-precision sweep).
+    pub(crate) cands: &'a mut Vec<(u32, u32)>,
+    pub(crate) acc16: &'a mut [Acc16],
+    pub(crate) out16: &'a mut [u16],
+    pub(crate) out32: &'a mut [f32],
+}
+
+/// The 64 half-precision partial correlations of one patch with one block of atoms (one cache line pair).
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+pub(crate) struct Acc16(pub(crate) [u16; BK]);
+
+/// The largest group the unrolled AVX512-FP16 kernels handle.
+pub(crate) const FP16_MAX_GROUP: usize = 8;
+
+/// Positions `j` per group of the blocked AVX512-FP16 sweep: the table rows of a group (`group · patterns`
+/// rows of 64 halves) should stay in the 48 KiB L1 data cache beside the streamed partial sums.
+pub(crate) fn fp16_group_size(n: usize, patterns: usize) -> usize {
+    const BUDGET: usize = 30 * 1024;
+    (BUDGET / (patterns.max(1) * BK * 2)).clamp(1, n.clamp(1, FP16_MAX_GROUP))
+}
+
+/// Whether the later sweeps of the AVX512-FP16 kernel (checked by the caller) may multiply in half
+/// precision: `CODEDCAM_NO_FP16` is unset, and every half-precision partial sum of `n` products of a
+/// unit-norm residual with the table stays far below the half-precision maximum (65 504).
+pub(crate) fn fp16_allowed(table: &[f32], n: usize, patterns: usize) -> bool {
+    {
+        if std::env::var_os("CODEDCAM_NO_FP16").is_some()
+            || fp16_margins(n, fp16_group_size(n, patterns)).0 > 0.05
+        {
+            return false;
+        }
+        let amax = table
+            .par_chunks(1 << 16)
+            .map(|c| c.iter().fold(0f32, |a, &v| a.max(v.abs())))
+            .reduce(|| 0.0, f32::max);
+        // No partial sum overflows, and every column's squared norm stays below 2²⁷, so that `√(1/q)` is a
+        // normal half-precision number.
+        amax.is_finite()
+            && amax * n as f32 <= 30000.0
+            && (n as f64) * (amax as f64) * (amax as f64) <= 2f64.powi(27)
+    }
+}
+
+/// The margins `(rel, abs)` of the half-precision correlation of `n` rows with a unit-norm residual, summed in
+/// groups of `group` rows (a chain of multiply-adds from zero per group, the group sums then added one after
+/// the other), so that no product goes through more than `L = group + ⌈n/group⌉ − 1` roundings: with
+/// `u = 2⁻¹¹`, rounding the residual and the table to half precision and `L` roundings give
+/// `|ĉ − c| ≤ (γ_L + 3u)·Σ|r̂_j||â_j| + abs`, `γ_L = L·u/(1 − L·u)`, `Σ|r̂_j||â_j| ≤ √q` (Cauchy–Schwarz), and
+/// `abs = n·2⁻²²` covers the subnormal range (spacing 2⁻²⁴). For 7×7 patches in groups of 7 (`L = 13`)
+/// `rel ≈ 7.8·10⁻³`.
+pub(crate) fn fp16_margins(n: usize, group: usize) -> (f32, f32) {
+    let u = 2f64.powi(-11);
+    let group = group.clamp(1, n.max(1));
+    let l = (group + n.div_ceil(group)).saturating_sub(1) as f64;
+    let gamma = if l * u < 0.5 {
+        l * u / (1.0 - l * u)
+    } else {
+        1.0
+    };
+    ((gamma + 3.0 * u) as f32, n as f32 * 2f32.powi(-22))
+}
+
+impl Pass<'_> {
+    /// A later sweep (norms known) that reads the half-precision table: phase 1 bounds every block's best
+    /// score from above and the sweep's best score from below; phase 2 recomputes exactly, as the f32 kernel
+    /// does and in block order, only the blocks whose upper bound exceeds the lower bound.
+    ///
+    /// Bound (f16 table, f32 multiply-adds, `FP16 = false`): with `u = 2⁻¹¹` (half rounding) and f32
+    /// accumulation over `n ≤ 64` terms, the approximate correlation `c̃` of a column of squared norm `q`
+    /// differs from the f32 one `c` by at most `‖r‖·(√q·(u + 2nε) + 2⁻²⁵·√n)`; the margins used are
+    /// `‖r‖·(√q·2⁻⁹ + 2⁻¹⁸)`, four times that. With `FP16 = true` the residual, scaled to unit norm, is also
+    /// rounded to half precision and the products are summed in half precision ([`fp16_margins`]). The true
+    /// score of every atom then lies in `[(|c̃| − Δ)²/q, (|c̃| + Δ)²/q]` (with slack for the f32 rounding of
+    /// the score), so a skipped block holds no atom scoring at least the best one, and the selection, hence
+    /// the result, is bitwise unchanged.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(crate) unsafe fn run_avx512_half<const FP16: bool>(
+        &self,
+        h: HalfInputs<'_>,
+        best: &mut [(f32, u32)],
+        bup: &mut [f32],
+        lb: &mut [f32],
+        fp: HalfBuffers<'_>,
+    ) {
+        let (bup, lb) = self.half_sweep_buffers(h.half, bup, lb);
+        if FP16 {
+            // SAFETY: the caller guarantees AVX512-FP16 (FP16 = true); the rows are checked above.
+            unsafe { self.bounds_fp16(&h, fp.acc16, fp.out16, fp.out32, bup, lb) };
+        } else {
+            // SAFETY: AVX-512F is enabled on this function; the rows are checked above.
+            unsafe { self.bounds_f16(&h, bup, lb) };
+        }
+        self.exact_candidates(&h, best, bup, lb, fp.cands);
+    }
+    /// A later sweep of the AVX2 kernel with the f16 filter: phase 1 ([`Pass::bounds_f16_avx2`]) with the
+    /// bounds of the AVX-512 f16 filter ([`Pass::run_avx512_half`]), then phase 2 as there.
+    ///
+    /// # Safety
+    /// AVX2, FMA and F16C must be available.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,f16c")]
+    pub(crate) unsafe fn run_avx2_half(
+        &self,
+        h: HalfInputs<'_>,
+        best: &mut [(f32, u32)],
+        bup: &mut [f32],
+        lb: &mut [f32],
+        cands: &mut Vec<(u32, u32)>,
+    ) {
+        let (bup, lb) = self.half_sweep_buffers(h.half, bup, lb);
+        // SAFETY: AVX2, FMA and F16C are enabled on this function; the rows are checked above.
+        unsafe { self.bounds_f16_avx2(&h, bup, lb) };
+        self.exact_candidates(&h, best, bup, lb, cands);
+    }
+
+    /// The bounds of the active patches, `bup` `[block][active]` and `lb` (zeroed), after checking that every
+    /// row the half-precision sweep reads lies inside its block.
+    fn half_sweep_buffers<'b>(
+        &self,
+        half: &[u16],
+        bup: &'b mut [f32],
+        lb: &'b mut [f32],
+    ) -> (&'b mut [f32], &'b mut [f32]) {
+        const { assert!(BK == 64) };
+        let bup = &mut bup[..self.active.len() * self.nb];
+        let lb = &mut lb[..self.active.len()];
+        lb.fill(0.0);
+        let n = self.n;
+        assert!(half.len() >= self.nb * self.bstride);
+        assert!(self.active.iter().all(|&p| {
+            let p = p as usize;
+            self.offs[p * n..(p + 1) * n]
+                .iter()
+                .all(|&o| o as usize + BK <= self.bstride)
+        }));
+        (bup, lb)
+    }
+
+    /// Phase 2 of a half-precision sweep: the exact f32 scores of the blocks that may hold an atom at least as
+    /// good as the best lower bound, in block order (so ties go to the lowest atom index, as in the f32
+    /// kernel).
+    #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
+    fn exact_candidates(
+        &self,
+        h: &HalfInputs<'_>,
+        best: &mut [(f32, u32)],
+        bup: &[f32],
+        lb: &[f32],
+        cands: &mut Vec<(u32, u32)>,
+    ) {
+        let n = self.n;
+        let invn = h.invn;
+        let (na, nb) = (self.active.len(), self.nb);
+        // The candidates (block, active patch), block by block: each patch still sees its blocks in
+        // increasing order, as the f32 kernel does. The rows of the one after the current are prefetched
+        // (they lie in tables far larger than the caches).
+        cands.clear();
+        for b in 0..nb {
+            for (ai, (&u, &l)) in bup[b * na..(b + 1) * na].iter().zip(lb).enumerate() {
+                if u > l {
+                    cands.push((b as u32, ai as u32));
+                }
+            }
+        }
+        for (i, &(b, ai)) in cands.iter().enumerate() {
+            let (b, ai) = (b as usize, ai as usize);
+            if let Some(&(b2, ai2)) = cands.get(i + 1) {
+                let q = self.active[ai2 as usize] as usize;
+                let base = b2 as usize * self.bstride;
+                for &o in &self.offs[q * n..(q + 1) * n] {
+                    for l in (0..BK).step_by(16) {
+                        prefetch(&self.blocks[base + o as usize + l]);
+                    }
+                }
+                let inv_base = (b2 as usize * self.g + q) * BK;
+                for l in (0..BK).step_by(16) {
+                    prefetch(&invn[inv_base + l]);
+                }
+            }
+            let p = self.active[ai] as usize;
+            let offs = &self.offs[p * n..(p + 1) * n];
+            let r = &self.r[p * n..(p + 1) * n];
+            let slice = &self.blocks[b * self.bstride..(b + 1) * self.bstride];
+            let inv_base = (b * self.g + p) * BK;
+            let (a, _) = block_correlations::<true, false, BK>(slice, offs, r);
+            let inv: &[f32; BK] = invn[inv_base..inv_base + BK]
+                .try_into()
+                .expect("norm block");
+            let sel = &self.sel[p * self.cap..p * self.cap + self.nsel[p] as usize];
+            update_best(&a, inv, b, sel, &mut best[p]);
+        }
+    }
+}

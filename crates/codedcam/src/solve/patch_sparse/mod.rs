@@ -1,0 +1,558 @@
+//! The paper's reconstruction (Eq. 3): per-patch orthogonal matching pursuit through the patch's own
+//! sensing matrix `A_p = S_p·D`, then the average of the overlapping patch estimates.
+//!
+//! For patch `p` at `(y0, x0)`, row `j = y·M + x` of `A_p` for atom `k` is
+//! `Σ_t S(t, y0+y, x0+x)·D_k(t, y, x)`. OMP solves `min ‖α‖₀ s.t. ‖A_p α − I_p‖² ≤ ε` with at most
+//! `sparsity` atoms, on the column-normalised `A_p` (norms `ν`; columns of zero norm — atoms that the patch's
+//! shutter cannot see — are never selected), and the coefficients are divided by `ν`. The patch estimate is
+//! `D·α` (all `T·M²` samples); the video is the per-pixel, per-sub-frame average of all estimates.
+//!
+//! # How it is organised for speed
+//!
+//! The cost is the correlations `A_pᵀ r` (`M²·K` multiply-adds per OMP step). The mask's distinct temporal
+//! patterns (one per pixel; a single-bump mask has at most `T` of them) are collected first. When there are
+//! few (at most 96), a table holds, for every (offset in the patch, pattern), the row `Σ_t S(t)·D_k(t, offset)`
+//! over all atoms, in blocks of 64 atoms, so `A_p` is gathered, never multiplied. The patches of a band of
+//! patch rows (about 512 patches) advance through OMP in lock-step: each step sweeps the atom blocks once,
+//! the block of the table in use (`M²·patterns·64` values, a few hundred KiB) is prefetched one block ahead
+//! and reused by every patch of the band. The first sweep also accumulates the squared column norms and
+//! keeps their inverses per (block, patch), so later sweeps do one multiply-add per loaded value. The kernel
+//! is compiled for AVX-512 and for AVX2+FMA and chosen at run time (a portable fallback otherwise; see
+//! [`Kernel`], and `CODEDCAM_KERNEL` to force one). The table is also kept in IEEE half precision (AVX2 with
+//! F16C, and AVX-512), and the later sweeps read that copy (half the bytes) as a filter, in two phases:
+//! first every block's approximate scores, with a rigorous error bound, give per block an upper bound on
+//! its best score and per patch a lower bound on the sweep's best score; then only the blocks whose upper
+//! bound reaches that lower bound (one or two in 157 per sweep) are recomputed exactly in f32, in block
+//! order, so the selected atoms, and the result, are bitwise those of the f32 kernel (set
+//! `CODEDCAM_NO_HALF` to compare). Where the processor has AVX512-FP16 (Sapphire Rapids and later) the
+//! approximate scores are multiply-adds in half precision too (`vfmadd231ph`, 32 lanes, a wider but still
+//! rigorous bound; `CODEDCAM_NO_FP16` turns it off), blocked for the L1 cache: the rows of a group of about
+//! seven patch positions (all patterns, ~30 KiB) serve every patch of the band before the next group, the
+//! partial sums wait in half precision, and the last group reduces them to one bound per (patch, block). The
+//! tables and the per-thread buffers start on cache lines and ask Linux for transparent huge pages, since
+//! their rows are read at random a few KiB apart. Masks with many distinct
+//! patterns (random or real-valued masks) take the direct path: each patch's `A_p` is computed into a
+//! per-thread buffer and the same kernel runs on it.
+//!
+//! The code is split by concern: this file holds the API; `driver` the lock-step OMP (bands, the least-squares
+//! updates, the overlap sums); `table` the pattern table and its buffers; `filter` the two phases of the
+//! half-precision sweeps and their bounds; `kernels/` the sweeps themselves (`portable`, `avx2`, `avx512`,
+//! `fp16`).
+//!
+//! Measured figures (the `codedcam bench reconstruct` case, 450×300, T = 36, K = 10 000, M = 7, stride 1,
+//! sparsity 10: 130 536 patches, 1.28 TFLOP of correlations) are in the README.
+//!
+//! Each patch is solved independently of the others, and each pixel's sum of overlapping estimates is formed
+//! in an order fixed by the patch grid (the patches of one grid row left to right into a strip, the strips top
+//! to bottom), so the result is bitwise identical for any number of threads, and a tile reaching `M − 1`
+//! pixels beyond its core reconstructs the core bitwise as the whole image does ([`reconstruct_tile`]).
+
+use crate::cpu::Kernel;
+use crate::dict::Dictionary;
+use crate::patch::{check_shape, PatchGrid};
+use crate::video::{check_finite, fmt_shape, Video};
+use crate::{Error, Result};
+use driver::Problem;
+use ndarray::{Array3, ArrayView2, ArrayView3, ArrayViewMut3};
+use std::time::{Duration, Instant};
+
+mod driver;
+mod filter;
+mod kernels;
+mod table;
+
+/// Atoms per block of the correlation kernel.
+pub(crate) const BK: usize = 64;
+/// Columns of `A_p` whose squared norm is at most this are treated as invisible and never selected.
+///
+/// ```
+/// assert!(codedcam::solve::patch_sparse::MIN_COLUMN_NORM_SQ < 1e-6);
+/// ```
+pub const MIN_COLUMN_NORM_SQ: f32 = 1e-10;
+/// The stopping tolerance `ε` of OMP on the data residual of a patch.
+///
+/// ```
+/// use codedcam::solve::patch_sparse::Tolerance;
+/// assert_eq!(Tolerance::Relative(0.5).epsilon(4.0), 1.0);
+/// assert_eq!(Tolerance::Absolute(0.5).epsilon(4.0), 0.5);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tolerance {
+    /// Stop when `‖A_p α − I_p‖ ≤ ρ·‖I_p‖` (so `ε = ρ²·‖I_p‖²`).
+    Relative(f32),
+    /// Stop when `‖A_p α − I_p‖² ≤ ε` (the paper's `ε`, in squared coded-image units).
+    Absolute(f32),
+}
+
+impl Tolerance {
+    /// The bound `ε` on the squared residual norm for a patch whose coded values have squared norm `norm_sq`.
+    ///
+    /// ```
+    /// assert_eq!(codedcam::solve::patch_sparse::Tolerance::Relative(0.5).epsilon(8.0), 2.0);
+    /// ```
+    pub fn epsilon(&self, norm_sq: f64) -> f64 {
+        match *self {
+            Tolerance::Relative(r) => (r as f64) * (r as f64) * norm_sq,
+            Tolerance::Absolute(e) => e as f64,
+        }
+    }
+}
+
+/// Parameters of [`reconstruct`].
+///
+/// ```
+/// let p = codedcam::solve::PatchSparseParams::default();
+/// assert_eq!((p.sparsity, p.stride), (10, 1));
+/// assert!(p.validate().is_ok());
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchSparseParams {
+    /// Largest number of atoms per patch (OMP stops there at the latest).
+    pub sparsity: usize,
+    /// OMP stops as soon as the residual is within this tolerance.
+    pub tolerance: Tolerance,
+    /// Distance between neighbouring patches, `1..=M`; the last row and column of patches always touch the
+    /// border.
+    pub stride: usize,
+    /// Worker threads: `None` runs on the current rayon pool (use `pool.install` to choose one), `Some(n)`
+    /// builds a pool of `n` threads for this call.
+    pub threads: Option<usize>,
+    /// The observer is called each time another `progress_interval` patches are done (and at the end).
+    pub progress_interval: usize,
+    /// The correlation kernel: `None` takes the one `CODEDCAM_KERNEL` names, else the fastest this processor
+    /// supports ([`Kernel::select`]); one the processor cannot run is an error. Every kernel selects the same
+    /// atoms (see [`Kernel`]).
+    pub kernel: Option<Kernel>,
+}
+
+impl Default for PatchSparseParams {
+    fn default() -> Self {
+        PatchSparseParams {
+            sparsity: 10,
+            tolerance: Tolerance::Relative(1e-3),
+            stride: 1,
+            threads: None,
+            progress_interval: 1000,
+            kernel: None,
+        }
+    }
+}
+
+/// [`PatchSparseParams`] after validation.
+///
+/// ```
+/// let v = codedcam::solve::PatchSparseParams::default().validate().unwrap();
+/// assert_eq!(v.params().sparsity, 10);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidPatchSparseParams(PatchSparseParams);
+
+impl ValidPatchSparseParams {
+    /// The validated parameters.
+    ///
+    /// ```
+    /// let v = codedcam::solve::PatchSparseParams::default().validate().unwrap();
+    /// assert_eq!(v.params().stride, 1);
+    /// ```
+    pub fn params(&self) -> &PatchSparseParams {
+        &self.0
+    }
+}
+
+impl PatchSparseParams {
+    /// Checks every setting (the stride against the patch size is checked once the dictionary is known).
+    ///
+    /// ```
+    /// let mut p = codedcam::solve::PatchSparseParams::default();
+    /// p.sparsity = 0;
+    /// assert!(p.validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<ValidPatchSparseParams> {
+        if self.sparsity == 0 || self.sparsity > 255 {
+            return Err(Error::param(
+                "sparsity",
+                format!("must be in 1..=255 atoms, got {}", self.sparsity),
+            ));
+        }
+        let tol_ok = match self.tolerance {
+            Tolerance::Relative(r) => r.is_finite() && r >= 0.0,
+            Tolerance::Absolute(e) => e.is_finite() && e >= 0.0,
+        };
+        if !tol_ok {
+            return Err(Error::param(
+                "tolerance",
+                format!("must be finite and non-negative, got {:?}", self.tolerance),
+            ));
+        }
+        if self.stride == 0 {
+            return Err(Error::param("stride", "must be at least 1, got 0"));
+        }
+        if self.threads == Some(0) {
+            return Err(Error::param("threads", "must be at least 1 (or unset)"));
+        }
+        if self.progress_interval == 0 {
+            return Err(Error::param("progress_interval", "must be at least 1"));
+        }
+        Ok(ValidPatchSparseParams(self.clone()))
+    }
+}
+
+/// Progress report passed to the observer.
+///
+/// ```
+/// let p = codedcam::solve::Progress { done: 3, total: 4 };
+/// assert!(p.done <= p.total);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// Patches finished so far.
+    pub done: usize,
+    /// Patches in all.
+    pub total: usize,
+}
+
+/// Mask pixels that are never open (all sub-frames 0): not an error, but those pixels carry no measurement.
+///
+/// ```
+/// let w = codedcam::solve::NeverOpen { count: 1, first: (0, 2) };
+/// assert_eq!(w.first, (0, 2));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NeverOpen {
+    /// Number of such pixels.
+    pub count: usize,
+    /// The first one, `(y, x)`, in row-major order.
+    pub first: (usize, usize),
+}
+
+/// How the patch sensing matrices were formed.
+///
+/// ```
+/// let s = codedcam::solve::SensingPath::Table { patterns: 4 };
+/// assert_ne!(s, codedcam::solve::SensingPath::Direct);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensingPath {
+    /// Gathered from a precomputed table over the mask's distinct temporal patterns.
+    Table {
+        /// Number of distinct temporal patterns in the mask.
+        patterns: usize,
+    },
+    /// Computed per patch (many distinct patterns, e.g. a random or real-valued mask).
+    Direct,
+}
+
+/// What [`reconstruct`] did.
+///
+/// ```
+/// # use codedcam::solve::*;
+/// # let info = PatchSparseInfo { patches: 2, mean_atoms: 3.0, correlation_passes: 6, correlation_flops: 1.0,
+/// #     elapsed: std::time::Duration::ZERO, never_open: None, sensing: SensingPath::Direct,
+/// #     kernel: codedcam::cpu::Kernel::Portable };
+/// assert!(info.mean_atoms <= 10.0);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchSparseInfo {
+    /// Patches solved.
+    pub patches: usize,
+    /// Mean number of atoms per patch.
+    pub mean_atoms: f64,
+    /// Correlation sweeps `A_pᵀ r` over all atoms, summed over patches.
+    pub correlation_passes: u64,
+    /// Floating-point operations of those correlations, `2·M²·K` per sweep (the kernel also accumulates the
+    /// column norms in the same sweep, which this count leaves out).
+    pub correlation_flops: f64,
+    /// Wall-clock time of the whole call.
+    pub elapsed: Duration,
+    /// Pixels whose shutter never opens, if any.
+    pub never_open: Option<NeverOpen>,
+    /// How the sensing matrices were formed.
+    pub sensing: SensingPath,
+    /// The correlation kernel that ran.
+    pub kernel: Kernel,
+}
+
+/// Observer of progress; called from worker threads, so it must be `Sync`.
+///
+/// ```
+/// use std::sync::atomic::{AtomicUsize, Ordering};
+/// let last = AtomicUsize::new(0);
+/// let f = |p: codedcam::solve::Progress| { last.fetch_max(p.done, Ordering::Relaxed); };
+/// let obs: codedcam::solve::patch_sparse::Observer<'_> = &f;
+/// obs(codedcam::solve::Progress { done: 5, total: 9 });
+/// assert_eq!(last.load(Ordering::Relaxed), 5);
+/// ```
+pub type Observer<'a> = &'a (dyn Fn(Progress) + Sync);
+
+/// Reconstructs a video `(T, H, W)` from a coded image `(H, W)`, its mask `(T, H, W)` (binary or real-valued
+/// in `[0, 1]`) and a dictionary of `T × M × M` atoms.
+///
+/// ```
+/// use codedcam::dict::Dictionary;
+/// use codedcam::solve::{patch_sparse, PatchSparseParams};
+/// use ndarray::{Array2, Array3};
+/// // 2 sub-frames, 2x2 patches, 3 atoms; a mask open on frame 0 on the left column, frame 1 on the right.
+/// let atoms = Array2::from_shape_fn((3, 8), |(k, i)| ((k * 8 + i) % 5) as f32 + 1.0);
+/// let d = Dictionary::normalized(atoms, 2, 2).unwrap();
+/// let mask = Array3::from_shape_fn((2, 3, 3), |(t, _, x)| if (x % 2 == 0) == (t == 0) { 1.0 } else { 0.0 });
+/// let coded = Array2::from_elem((3, 3), 0.5);
+/// let (video, info) = patch_sparse::reconstruct(mask.view(), coded.view(), &d,
+///     &PatchSparseParams::default(), None).unwrap();
+/// assert_eq!(video.dim(), (2, 3, 3));
+/// assert_eq!(info.patches, 4);
+/// assert!(video.iter().all(|v| v.is_finite()));
+/// ```
+pub fn reconstruct(
+    mask: ArrayView3<'_, f32>,
+    coded: ArrayView2<'_, f32>,
+    dict: &Dictionary,
+    params: &PatchSparseParams,
+    observer: Option<Observer<'_>>,
+) -> Result<(Video, PatchSparseInfo)> {
+    let mut out = Array3::zeros(mask.raw_dim());
+    let info = reconstruct_into(mask, coded, dict, params, observer, out.view_mut())?;
+    Ok((out, info))
+}
+
+/// [`reconstruct`] into a caller-provided `(T, H, W)` buffer (overwritten).
+///
+/// ```
+/// use codedcam::dict::Dictionary;
+/// use codedcam::solve::{patch_sparse, PatchSparseParams};
+/// let d = Dictionary::normalized(ndarray::Array2::ones((2, 4)), 1, 2).unwrap();
+/// let mask = ndarray::Array3::<f32>::ones((1, 2, 2));
+/// let coded = ndarray::Array2::<f32>::ones((2, 2));
+/// let mut out = ndarray::Array3::<f32>::zeros((1, 2, 2));
+/// patch_sparse::reconstruct_into(mask.view(), coded.view(), &d, &PatchSparseParams::default(), None,
+///     out.view_mut()).unwrap();
+/// assert!((out[[0, 1, 1]] - 1.0).abs() < 1e-5);
+/// ```
+pub fn reconstruct_into(
+    mask: ArrayView3<'_, f32>,
+    coded: ArrayView2<'_, f32>,
+    dict: &Dictionary,
+    params: &PatchSparseParams,
+    observer: Option<Observer<'_>>,
+    out: ArrayViewMut3<'_, f32>,
+) -> Result<PatchSparseInfo> {
+    reconstruct_atoms_into(
+        mask,
+        coded,
+        dict.atoms(),
+        dict.frames(),
+        dict.patch(),
+        params,
+        observer,
+        out,
+    )
+}
+
+/// [`reconstruct`] from a raw `(K, T·M·M)` atom matrix (one time-major atom per row), which need not be
+/// unit-norm (the columns of `A_p` are normalised anyway); it is checked for NaN and infinity.
+///
+/// ```
+/// use codedcam::solve::{patch_sparse, PatchSparseParams};
+/// let mut atoms = ndarray::Array2::<f32>::ones((2, 4));
+/// let mask = ndarray::Array3::<f32>::ones((1, 2, 2));
+/// let coded = ndarray::Array2::<f32>::ones((2, 2));
+/// let mut out = ndarray::Array3::<f32>::zeros((1, 2, 2));
+/// let p = PatchSparseParams::default();
+/// assert!(patch_sparse::reconstruct_atoms_into(mask.view(), coded.view(), atoms.view(), 1, 2, &p, None,
+///     out.view_mut()).is_ok());
+/// atoms[[1, 3]] = f32::NAN;
+/// assert!(patch_sparse::reconstruct_atoms_into(mask.view(), coded.view(), atoms.view(), 1, 2, &p, None,
+///     out.view_mut()).is_err());
+/// ```
+#[allow(clippy::too_many_arguments)]
+pub fn reconstruct_atoms_into(
+    mask: ArrayView3<'_, f32>,
+    coded: ArrayView2<'_, f32>,
+    atoms: ArrayView2<'_, f32>,
+    frames: usize,
+    patch: usize,
+    params: &PatchSparseParams,
+    observer: Option<Observer<'_>>,
+    out: ArrayViewMut3<'_, f32>,
+) -> Result<PatchSparseInfo> {
+    run_atoms(
+        mask, coded, atoms, frames, patch, params, observer, out, None,
+    )
+}
+
+/// Where a tile lies in the whole image, for [`reconstruct_tile`]: its top-left pixel `origin = (y, x)` and
+/// the size `image = (H, W)` of the whole image.
+///
+/// ```
+/// let t = codedcam::solve::patch_sparse::Tile { origin: (0, 0), image: (64, 64) };
+/// assert_eq!(t.image.0, 64);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tile {
+    /// Top-left pixel `(y, x)` of the tile in the whole image.
+    pub origin: (usize, usize),
+    /// Size `(H, W)` of the whole image.
+    pub image: (usize, usize),
+}
+
+impl Tile {
+    /// The halo a core region needs, in pixels on each side: `M − 1` for patches of side `M`. The tile of a
+    /// core `[y0, y1) × [x0, x1)` is `[y0 − (M−1), y1 + (M−1)) × [x0 − (M−1), x1 + (M−1))`, clipped to the
+    /// image.
+    ///
+    /// ```
+    /// assert_eq!(codedcam::solve::patch_sparse::Tile::halo(7), 6);
+    /// ```
+    pub fn halo(patch: usize) -> usize {
+        patch.saturating_sub(1)
+    }
+}
+
+/// Reconstructs one tile of a larger image on its own, with the whole image's patch grid (see
+/// [`PatchGrid::within`]): `mask` `(T, h, w)` and `coded` `(h, w)` are the tile's part of the whole mask and
+/// coded image. Over the tile's core (the pixels at least [`Tile::halo`] away from a tile edge that is not
+/// an image edge) the result is bitwise the whole-image [`reconstruct`] estimate there, for any stride and
+/// any number of threads: every patch covering a core pixel lies in the tile, each patch is solved the same
+/// way, and overlaps are summed in an order fixed by the grid. Outside the core the values are those of the
+/// patches inside the tile only (0 where none covers a pixel).
+///
+/// ```
+/// use codedcam::dict::dct::dct3;
+/// use codedcam::solve::patch_sparse::{reconstruct, reconstruct_tile, Tile};
+/// use codedcam::solve::PatchSparseParams;
+/// use ndarray::{s, Array2, Array3};
+/// let d = dct3(2, 3).unwrap();
+/// let mask = Array3::from_shape_fn((2, 12, 12), |(t, y, x)| ((t + y * 5 + x * 3) % 2) as f32);
+/// let coded = Array2::from_shape_fn((12, 12), |(y, x)| ((y * x) % 7) as f32 / 7.0);
+/// let p = PatchSparseParams::default();
+/// let (whole, _) = reconstruct(mask.view(), coded.view(), &d, &p, None).unwrap();
+/// // The core rows 4..8 (all columns) from the tile of rows 2..10 (halo 2).
+/// let tile = Tile { origin: (2, 0), image: (12, 12) };
+/// let (part, _) = reconstruct_tile(mask.slice(s![.., 2..10, ..]), coded.slice(s![2..10, ..]), &d, &p,
+///     &tile, None).unwrap();
+/// assert_eq!(part.slice(s![.., 2..6, ..]), whole.slice(s![.., 4..8, ..]));
+/// ```
+pub fn reconstruct_tile(
+    mask: ArrayView3<'_, f32>,
+    coded: ArrayView2<'_, f32>,
+    dict: &Dictionary,
+    params: &PatchSparseParams,
+    tile: &Tile,
+    observer: Option<Observer<'_>>,
+) -> Result<(Video, PatchSparseInfo)> {
+    let mut out = Array3::zeros(mask.raw_dim());
+    let info = run_atoms(
+        mask,
+        coded,
+        dict.atoms(),
+        dict.frames(),
+        dict.patch(),
+        params,
+        observer,
+        out.view_mut(),
+        Some(tile),
+    )?;
+    Ok((out, info))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_atoms(
+    mask: ArrayView3<'_, f32>,
+    coded: ArrayView2<'_, f32>,
+    atoms: ArrayView2<'_, f32>,
+    frames: usize,
+    patch: usize,
+    params: &PatchSparseParams,
+    observer: Option<Observer<'_>>,
+    mut out: ArrayViewMut3<'_, f32>,
+    tile: Option<&Tile>,
+) -> Result<PatchSparseInfo> {
+    let start = Instant::now();
+    let params = params.validate()?;
+    let p = params.params();
+    let (t, h, w) = mask.dim();
+    if frames == 0 || patch == 0 {
+        return Err(Error::param(
+            "dictionary",
+            format!("frames and patch size must be positive, got T = {frames}, M = {patch}"),
+        ));
+    }
+    if atoms.ncols() != frames * patch * patch || atoms.nrows() == 0 {
+        return Err(Error::shape(
+            "dictionary atoms",
+            format!(
+                "(K >= 1, {}) for T = {frames}, M = {patch}",
+                frames * patch * patch
+            ),
+            fmt_shape(atoms.shape()),
+        ));
+    }
+    if t != frames {
+        return Err(Error::shape(
+            "mask vs dictionary (sub-frames T)",
+            format!("a mask of {frames} sub-frames, as the dictionary's atoms"),
+            format!("{t} sub-frames, mask {}", fmt_shape(mask.shape())),
+        ));
+    }
+    check_shape("coded image vs mask (H, W)", &[h, w], coded.shape())?;
+    check_shape("output video vs mask", mask.shape(), out.shape())?;
+    if p.stride > patch {
+        return Err(Error::param(
+            "stride",
+            format!(
+                "must be in 1..={patch} (the patch size) so that patches cover the image, got {}",
+                p.stride
+            ),
+        ));
+    }
+    if patch > h || patch > w {
+        return Err(Error::param(
+            "patch",
+            format!("the patch size {patch} is larger than the image ({h} x {w})"),
+        ));
+    }
+    check_finite("mask", mask)?;
+    if let Some((idx, v)) = mask
+        .indexed_iter()
+        .find(|(_, &v)| !(0.0..=1.0).contains(&v))
+    {
+        return Err(Error::param(
+            "mask",
+            format!("mask values must lie in [0, 1]; found {v} at (t, y, x) = {idx:?}"),
+        ));
+    }
+    check_finite("coded image", coded)?;
+    check_finite("dictionary", atoms)?;
+    let grid = match tile {
+        None => PatchGrid::new(h, w, patch, p.stride)?,
+        Some(tl) => PatchGrid::within(tl.image, patch, p.stride, tl.origin, (h, w))?,
+    };
+
+    let kernel = Kernel::select(p.kernel)?;
+    let mut run = || -> Result<PatchSparseInfo> {
+        let problem = Problem::new(mask, coded, atoms, patch, p, kernel);
+        let stats = problem.solve(&grid, observer, out.view_mut());
+        let total_patches = grid.len();
+        let k = atoms.nrows();
+        Ok(PatchSparseInfo {
+            patches: total_patches,
+            mean_atoms: stats.atoms as f64 / total_patches as f64,
+            correlation_passes: stats.passes,
+            correlation_flops: stats.passes as f64 * 2.0 * (patch * patch) as f64 * k as f64,
+            elapsed: start.elapsed(),
+            never_open: problem.never_open,
+            sensing: problem.path(),
+            kernel,
+        })
+    };
+    match p.threads {
+        None => run(),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| Error::param("threads", format!("cannot start {n} threads: {e}")))?
+            .install(run),
+    }
+}
+
+#[cfg(test)]
+mod tests;

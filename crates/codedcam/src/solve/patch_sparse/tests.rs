@@ -1,0 +1,170 @@
+use super::driver::Problem;
+use super::filter::fp16_margins;
+use super::table::{LineBuf, Rows};
+use super::PatchSparseParams;
+use crate::cpu::Kernel;
+use crate::patch::PatchGrid;
+use ndarray::{Array2, Array3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The kernels to test: every one this processor supports. A kernel named in `CODEDCAM_TEST_KERNELS`
+/// (e.g. `avx512,fp16`, as a CI job on such a host sets it) that this processor lacks fails the test
+/// instead of being skipped.
+fn kernels_under_test() -> Vec<Kernel> {
+    if let Ok(list) = std::env::var("CODEDCAM_TEST_KERNELS") {
+        let wanted = Kernel::parse_list(&list).expect("CODEDCAM_TEST_KERNELS");
+        for k in wanted {
+            assert!(
+                k.is_supported(),
+                "CODEDCAM_TEST_KERNELS asks for the {k} kernel, but this processor lacks {}",
+                k.needs()
+            );
+        }
+    }
+    Kernel::supported()
+}
+
+struct Case {
+    mask: Array3<f32>,
+    coded: Array2<f32>,
+    dict: crate::dict::Dictionary,
+    m: usize,
+}
+
+fn case(t: usize, h: usize, w: usize, m: usize, k: usize, bump: usize, seed: u64) -> Case {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let mask = crate::solve::bench::random_bump_mask(t, h, w, bump, seed + 1);
+    let dict = crate::solve::bench::random_dictionary(k, t, m, seed + 2).unwrap();
+    let coded = Array2::from_shape_simple_fn((h, w), || 2.0 * r.random::<f32>());
+    Case {
+        mask,
+        coded,
+        dict,
+        m,
+    }
+}
+
+/// Solves `c` with `kernel`; `half`: `false` drops the half-precision table (exact sweeps only), and
+/// `fp16 = false` keeps the f16 filter but not the AVX512-FP16 arithmetic. Returns the video and which
+/// filter ran (`0` none, `1` f16 table, `2` AVX512-FP16).
+fn solve(c: &Case, kernel: Kernel, half: bool, fp16: bool) -> (Array3<f32>, u8) {
+    let p = PatchSparseParams::default();
+    let (t, h, w) = c.mask.dim();
+    let grid = PatchGrid::new(h, w, c.m, p.stride).unwrap();
+    let mut pb = Problem::new(
+        c.mask.view(),
+        c.coded.view(),
+        c.dict.atoms(),
+        c.m,
+        &p,
+        kernel,
+    );
+    let used = match &mut pb.rows {
+        Rows::Table {
+            half: hb, fp16: f, ..
+        } => {
+            if !half {
+                *hb = LineBuf::default();
+            }
+            if !fp16 {
+                *f = false;
+            }
+            match (hb.is_empty(), *f) {
+                (true, _) => 0,
+                (false, false) => 1,
+                (false, true) => 2,
+            }
+        }
+        Rows::Direct { .. } => panic!("a bump mask takes the table path"),
+    };
+    let mut out = Array3::<f32>::zeros((t, h, w));
+    pb.solve(&grid, None, out.view_mut());
+    (out, used)
+}
+
+/// Every exact kernel (portable, AVX2, AVX-512) gives the same reconstruction: bitwise for the FMA kernels,
+/// which do the same per-lane arithmetic, and to rounding for the portable one (separate multiply and add).
+#[test]
+fn kernels_agree() {
+    let c = case(6, 14, 15, 5, 150, 2, 3);
+    let (scalar, _) = solve(&c, Kernel::Portable, false, false);
+    let mut fma: Option<(Kernel, Array3<f32>)> = None;
+    for kernel in kernels_under_test() {
+        if kernel == Kernel::Portable {
+            continue;
+        }
+        let (out, used) = solve(&c, kernel, false, false);
+        assert_eq!(used, 0);
+        let diff = out
+            .iter()
+            .zip(scalar.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(diff < 1e-4, "{kernel} vs portable: {diff}");
+        match &fma {
+            None => fma = Some((kernel, out)),
+            Some((k0, first)) => assert_eq!(&out, first, "the {kernel} and {k0} kernels differ"),
+        }
+    }
+}
+
+/// The half-precision filters (the f16 table read through f32 multiply-adds with AVX2 + F16C or AVX-512,
+/// and the AVX512-FP16 multiply-adds) skip only blocks that cannot hold the selected atom, so the
+/// reconstruction is bitwise that of the exact kernel alone, on a problem large enough (32 blocks of atoms)
+/// that most blocks are skipped. Runs every filter this processor supports; on one with none (no AVX2 +
+/// F16C) it has nothing to compare and says so.
+#[test]
+fn half_precision_filters_are_exact() {
+    if std::env::var_os("CODEDCAM_NO_HALF").is_some() {
+        println!("CODEDCAM_NO_HALF is set: no half-precision table is built, nothing to compare");
+        return;
+    }
+    let c = case(12, 16, 19, 5, 2048, 3, 5);
+    let mut compared = 0;
+    for kernel in kernels_under_test() {
+        if kernel == Kernel::Portable {
+            continue;
+        }
+        let (exact, _) = solve(&c, kernel, false, false);
+        let (f16, used) = solve(&c, kernel, true, false);
+        assert_eq!(used, 1, "{kernel}: the f16 filter should run");
+        assert_eq!(exact, f16, "{kernel}: the f16 filter changed the result");
+        compared += 1;
+        if kernel == Kernel::Fp16 {
+            let (fp16, used) = solve(&c, kernel, true, true);
+            if std::env::var_os("CODEDCAM_NO_FP16").is_none() {
+                assert_eq!(used, 2, "the AVX512-FP16 filter should run");
+            }
+            assert_eq!(exact, fp16, "the AVX512-FP16 filter changed the result");
+        }
+    }
+    if compared == 0 {
+        println!(
+            "no AVX2 + F16C on this machine: no half-precision filter runs, nothing to compare"
+        );
+    }
+}
+
+/// The margins of the AVX512-FP16 bound grow with the chain length and stay above the rounding they cover.
+#[test]
+fn fp16_margins_cover_the_rounding() {
+    let u = 2f64.powi(-11);
+    for n in [9usize, 25, 49, 81, 121, 289] {
+        for group in [1usize, 2, 5, 7, 8, n] {
+            let (rel, abs) = fp16_margins(n, group);
+            // The roundings a product of the first group goes through: its chain, then one addition
+            // per later group.
+            let g = group.min(n);
+            let l = (g + n.div_ceil(g) - 1) as f64;
+            assert!(
+                rel as f64 >= l * u + 2.0 * u,
+                "n = {n}, group {group}: rel {rel}"
+            );
+            assert!(abs > 0.0);
+        }
+    }
+    assert!(fp16_margins(49, 7).0 < fp16_margins(121, 7).0);
+    assert!(fp16_margins(49, 7).0 < fp16_margins(49, 1).0);
+    assert!(fp16_margins(49, 7).0 < fp16_margins(49, 49).0);
+}
