@@ -105,7 +105,7 @@ pub const KERNEL_VAR: &str = "CODEDCAM_KERNEL";
 pub enum Kernel {
     /// Stable Rust loops the compiler vectorises for the baseline target (no run-time features).
     Portable,
-    /// AVX2 + FMA (256-bit), with the F16C half-precision filter on later sweeps.
+    /// AVX2 + FMA (256-bit), with the bfloat16 filter on later sweeps.
     Avx2,
     /// AVX-512F, with the half-precision table read through f32 multiply-adds on later sweeps.
     Avx512,
@@ -143,7 +143,7 @@ impl Kernel {
     pub fn needs(self) -> &'static str {
         match self {
             Kernel::Portable => "nothing",
-            Kernel::Avx2 => "AVX2, FMA and F16C",
+            Kernel::Avx2 => "AVX2 and FMA",
             Kernel::Avx512 => "AVX-512F",
             Kernel::Fp16 => "AVX512-FP16 and AVX512-BW",
         }
@@ -158,7 +158,7 @@ impl Kernel {
         let f = Features::get();
         match self {
             Kernel::Portable => true,
-            Kernel::Avx2 => f.avx2_fma && f.f16c,
+            Kernel::Avx2 => f.avx2_fma,
             Kernel::Avx512 => f.avx512f,
             Kernel::Fp16 => f.avx512fp16,
         }

@@ -132,14 +132,14 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             let no_peak = a.no_peak;
             let (r, info, peaks, cpu) = with_threads(a.threads, || -> Result<_> {
                 let threads = current_threads();
-                let probe = || (!no_peak).then(|| fma_peak(threads, Duration::from_millis(700)));
-                let before = probe();
+                let probe = |n: usize| (!no_peak).then(|| fma_peak(n, Duration::from_millis(700)));
+                let (before, one) = (probe(threads), probe(1));
                 let cpu0 = cpu_seconds();
                 let (r, info) =
                     reconstruct_case(&case, None).context("running the benchmark case")?;
                 let cpu = cpu0.zip(cpu_seconds()).map(|(a, b)| b - a);
-                let after = probe();
-                Ok((r, info, before.zip(after), cpu))
+                let after = probe(threads);
+                Ok((r, info, before.zip(after).zip(one), cpu))
             })
             .context("--threads")??;
             println!("{}", machine_line());
@@ -172,7 +172,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 r.correlation_flops / 1e12,
                 r.gflops,
             );
-            if let Some((before, after)) = peaks {
+            if let Some(((before, after), one)) = peaks {
                 // The higher of the two probes: the fraction is then a lower bound.
                 let peak = before.gflops.max(after.gflops);
                 println!(
@@ -185,6 +185,17 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                     after.gflops,
                     before.probe
                 );
+                if let Some(c) = cpu {
+                    // Per second of CPU time the process got: on a shared machine, where the wall time
+                    // also counts the time others held the cores.
+                    let per_cpu = r.correlation_flops / c / 1e9;
+                    println!(
+                        "  per CPU-second: {:.1} GFLOP/s = {:.1} % of the 1-thread peak ({:.1} GFLOP/s)",
+                        per_cpu,
+                        100.0 * per_cpu / one.gflops,
+                        one.gflops
+                    );
+                }
             }
         }
         BenchCommand::Train(a) => {

@@ -344,7 +344,7 @@ impl<'a> Problem<'a> {
             let half_sweep = false;
             if half_sweep && self.isa == Isa::Avx2 {
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: `half` is only built for the AVX2 kernel when AVX2, FMA and F16C were checked.
+                // SAFETY: `half` is only built for the AVX2 kernel when AVX2 and FMA were checked.
                 unsafe {
                     pass.run_avx2_half(
                         HalfInputs {

@@ -129,13 +129,13 @@ impl Pass<'_> {
         }
         self.exact_candidates(&h, best, bup, lb, fp.cands);
     }
-    /// A later sweep of the AVX2 kernel with the f16 filter: phase 1 ([`Pass::bounds_f16_avx2`]) with the
-    /// bounds of the AVX-512 f16 filter ([`Pass::run_avx512_half`]), then phase 2 as there.
+    /// A later sweep of the AVX2 kernel with the bfloat16 filter: phase 1 ([`Pass::bounds_bf16_avx2`]),
+    /// then phase 2 as for the AVX-512 filters ([`Pass::run_avx512_half`]).
     ///
     /// # Safety
-    /// AVX2, FMA and F16C must be available.
+    /// AVX2 and FMA must be available.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma,f16c")]
+    #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn run_avx2_half(
         &self,
         h: HalfInputs<'_>,
@@ -145,8 +145,8 @@ impl Pass<'_> {
         cands: &mut Vec<(u32, u32)>,
     ) {
         let (bup, lb) = self.half_sweep_buffers(h.half, bup, lb);
-        // SAFETY: AVX2, FMA and F16C are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_f16_avx2(&h, bup, lb) };
+        // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked above.
+        unsafe { self.bounds_bf16_avx2(&h, bup, lb) };
         self.exact_candidates(&h, best, bup, lb, cands);
     }
 

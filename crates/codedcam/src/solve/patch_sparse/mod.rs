@@ -18,8 +18,8 @@
 //! and reused by every patch of the band. The first sweep also accumulates the squared column norms and
 //! keeps their inverses per (block, patch), so later sweeps do one multiply-add per loaded value. The kernel
 //! is compiled for AVX-512 and for AVX2+FMA and chosen at run time (a portable fallback otherwise; see
-//! [`Kernel`], and `CODEDCAM_KERNEL` to force one). The table is also kept in IEEE half precision (AVX2 with
-//! F16C, and AVX-512), and the later sweeps read that copy (half the bytes) as a filter, in two phases:
+//! [`Kernel`], and `CODEDCAM_KERNEL` to force one). The table is also kept in half precision (bfloat16 for
+//! AVX2, IEEE half for AVX-512), and the later sweeps read that copy (half the bytes) as a filter, in two phases:
 //! first every block's approximate scores, with a rigorous error bound, give per block an upper bound on
 //! its best score and per patch a lower bound on the sweep's best score; then only the blocks whose upper
 //! bound reaches that lower bound (one or two in 157 per sweep) are recomputed exactly in f32, in block

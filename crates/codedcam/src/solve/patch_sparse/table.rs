@@ -171,10 +171,19 @@ impl<'a> Problem<'a> {
     }
 }
 
-/// The table in IEEE half precision (round to nearest even), or empty when no half-precision sweep is used
-/// (the portable kernel, or `CODEDCAM_NO_HALF` set).
+/// The table in half precision for the filter of `isa` ([`super::kernels::to_half`]), or empty when no
+/// half-precision sweep is used (the portable kernel, `CODEDCAM_NO_HALF` set, or a value too large).
 fn to_half(table: &[f32], isa: Isa) -> LineBuf<u16> {
     if isa == Isa::Scalar || std::env::var_os("CODEDCAM_NO_HALF").is_some() {
+        return LineBuf::default();
+    }
+    // Every value must have a finite half-precision (bfloat16 for AVX2) image, or the bounds are void.
+    let limit = if isa == Isa::Avx2 { 3.0e38 } else { 6.0e4 };
+    let amax = table
+        .par_chunks(1 << 16)
+        .map(|c| c.iter().fold(0f32, |a, &v| a.max(v.abs())))
+        .reduce(|| 0.0, f32::max);
+    if !(amax <= limit) {
         return LineBuf::default();
     }
     let mut half = LineBuf::<u16>::zeroed(table.len());

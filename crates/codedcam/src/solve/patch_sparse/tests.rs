@@ -109,11 +109,12 @@ fn kernels_agree() {
     }
 }
 
-/// The half-precision filters (the f16 table read through f32 multiply-adds with AVX2 + F16C or AVX-512,
+/// The half-precision filters (the bfloat16 table with AVX2 and the f16 table with AVX-512, read through f32
+/// multiply-adds,
 /// and the AVX512-FP16 multiply-adds) skip only blocks that cannot hold the selected atom, so the
 /// reconstruction is bitwise that of the exact kernel alone, on a problem large enough (32 blocks of atoms)
 /// that most blocks are skipped. Runs every filter this processor supports; on one with none (no AVX2 +
-/// F16C) it has nothing to compare and says so.
+/// FMA) it has nothing to compare and says so.
 #[test]
 fn half_precision_filters_are_exact() {
     if std::env::var_os("CODEDCAM_NO_HALF").is_some() {
@@ -128,8 +129,11 @@ fn half_precision_filters_are_exact() {
         }
         let (exact, _) = solve(&c, kernel, false, false);
         let (f16, used) = solve(&c, kernel, true, false);
-        assert_eq!(used, 1, "{kernel}: the f16 filter should run");
-        assert_eq!(exact, f16, "{kernel}: the f16 filter changed the result");
+        assert_eq!(used, 1, "{kernel}: the half-precision filter should run");
+        assert_eq!(
+            exact, f16,
+            "{kernel}: the half-precision filter changed the result"
+        );
         compared += 1;
         if kernel == Kernel::Fp16 {
             let (fp16, used) = solve(&c, kernel, true, true);
@@ -141,7 +145,7 @@ fn half_precision_filters_are_exact() {
     }
     if compared == 0 {
         println!(
-            "no AVX2 + F16C on this machine: no half-precision filter runs, nothing to compare"
+            "no AVX2 + FMA on this machine: no half-precision filter runs, nothing to compare"
         );
     }
 }

@@ -1,6 +1,9 @@
 //! The AVX2 + FMA kernels (256-bit): the exact sweep (the shared per-lane arithmetic compiled for AVX2), and
-//! the half-precision filter of later sweeps, which reads the table in IEEE half precision (half the bytes
-//! of the f32 table) through F16C conversions and f32 multiply-adds.
+//! the half-precision filter of later sweeps, which reads the table in bfloat16 (the upper 16 bits of an
+//! f32, rounded to nearest even: half the bytes of the f32 table) and widens it with one shift or one `and`
+//! per 8 values, then f32 multiply-adds. (An F16C conversion, `vcvtph2ps`, costs two µops per 8 values on
+//! AMD Zen 3 and bounded that filter at half the FMA rate; bfloat16 trades 3 bits of precision, covered by
+//! a wider margin, for it.)
 
 use super::{block_correlations, prefetch, update_best, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
@@ -36,25 +39,25 @@ pub(crate) unsafe fn sqrt_max_avx2(src: &[f32], dst: &mut [f32]) -> f32 {
     mx.iter().fold(0f32, |a, &v| a.max(v))
 }
 
-/// Converts `t` to IEEE half precision (round to nearest even) into `h` (`h.len() >= t.len()`).
-///
-/// # Safety
-/// AVX2 and F16C must be available.
-#[target_feature(enable = "avx2,f16c")]
-pub(crate) unsafe fn to_half_f16c(t: &[f32], h: &mut [u16]) {
-    assert!(h.len() >= t.len());
-    let full = t.len() / 8 * 8;
-    for i in (0..full).step_by(8) {
-        // SAFETY: i + 8 <= len of both slices.
-        unsafe {
-            let v = _mm256_loadu_ps(t.as_ptr().add(i));
-            let p = _mm256_cvtps_ph::<_MM_FROUND_TO_NEAREST_INT>(v);
-            _mm_storeu_si128(h.as_mut_ptr().add(i) as *mut __m128i, p);
+/// bfloat16 of `v`: the upper 16 bits of the f32, rounded to nearest even (finite values; a value within
+/// half a bfloat16 step of `f32::MAX` becomes infinite, which the caller rules out).
+#[inline(always)]
+fn bf16(v: f32) -> u16 {
+    let b = v.to_bits();
+    ((b + 0x7fff + ((b >> 16) & 1)) >> 16) as u16
+}
+
+/// Writes the bfloat16 table `h` of `t` (same length, a multiple of 16) in the order the filter widens it:
+/// in each run of 16 values, the 32-bit word `k` holds value `k` in its low half and value `8 + k` in its
+/// high half, so that one shift left by 16 gives values `0..8` as f32 and one `and` with `0xffff0000` values
+/// `8..16`.
+pub(crate) fn to_bf16_pairs(t: &[f32], h: &mut [u16]) {
+    assert!(t.len().is_multiple_of(16) && h.len() == t.len());
+    for (src, dst) in t.chunks_exact(16).zip(h.chunks_exact_mut(16)) {
+        for k in 0..8 {
+            dst[2 * k] = bf16(src[k]);
+            dst[2 * k + 1] = bf16(src[8 + k]);
         }
-    }
-    for i in full..t.len() {
-        let p = _mm_cvtps_ph::<_MM_FROUND_TO_NEAREST_INT>(_mm_set_ss(t[i]));
-        h[i] = _mm_extract_epi16::<0>(p) as u16;
     }
 }
 
@@ -82,15 +85,18 @@ impl Pass<'_> {
         pass_body!(self, best, invn, roots, true, FIRST, BK)
     }
 
-    /// Phase 1 of the half-precision filter on AVX2: the f16 table read through F16C conversions and f32
-    /// multiply-adds (one chain per lane; any order of the f32 sums is covered by the bound), with the
-    /// bounds of the AVX-512 f16 filter ([`Pass::run_avx512_half`]).
+    /// Phase 1 of the half-precision filter on AVX2: the bfloat16 table ([`to_bf16_pairs`]) widened by a
+    /// shift or an `and`, and f32 multiply-adds (one chain per lane). Bound: rounding the table to bfloat16
+    /// (`u = 2⁻⁸`) moves a correlation by at most `u·Σ|r_j||a_j| ≤ u·‖r‖·√q`, and the f32 sums of `c̃` and of
+    /// the exact `c` (any order, `n` terms) by `2nε·‖r‖·√q` more; the margins used, `‖r‖·(√q·2⁻⁷ + 2⁻¹⁸)`,
+    /// are twice that for `n ≤ 1000` and cover the subnormal range. The rest is the AVX-512 f16 filter's
+    /// argument ([`Pass::run_avx512_half`]).
     ///
     /// # Safety
-    /// AVX2, FMA and F16C must be available; every row `offs + BK` of the active patches lies inside its
-    /// block, and `h.half` holds `nb` blocks.
-    #[target_feature(enable = "avx2,fma,f16c")]
-    pub(crate) unsafe fn bounds_f16_avx2(
+    /// AVX2 and FMA must be available; every row `offs + BK` of the active patches lies inside its block,
+    /// and `h.half` holds `nb` blocks.
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn bounds_bf16_avx2(
         &self,
         h: &HalfInputs<'_>,
         bup: &mut [f32],
@@ -105,8 +111,10 @@ impl Pass<'_> {
         let lines = (self.bstride / 2).div_ceil(16);
         let per_patch = lines.div_ceil(nact);
         assert!(sinvn.len() >= self.nb * self.g * BK);
-        // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see Pass::run_avx512_half).
-        let (rel, abs) = (1.0f32 / 512.0, 1.0f32 / 262144.0);
+        // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see above).
+        assert!(n <= 1000);
+        let (rel, abs) = (1.0f32 / 128.0, 1.0f32 / 262144.0);
+        let high = _mm256_set1_epi32(0xffff_0000u32 as i32);
         let magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
         for b in 0..self.nb {
             let hslice = &half[b * self.bstride..(b + 1) * self.bstride];
@@ -138,13 +146,17 @@ impl Pass<'_> {
                 let hp = hslice.as_ptr();
                 // SAFETY: every offset + BK is within the block (the caller's contract); BK == 64.
                 let row = |o: u32, v: usize| unsafe {
-                    _mm256_cvtph_ps(_mm_loadu_si128(hp.add(o as usize + 8 * v) as *const __m128i))
+                    _mm256_loadu_si256(hp.add(o as usize + 16 * v) as *const __m256i)
                 };
                 let mut acc = [_mm256_setzero_ps(); 8];
                 for (&o, &rj) in offs.iter().zip(r) {
                     let c = _mm256_set1_ps(rj);
-                    for (v, a) in acc.iter_mut().enumerate() {
-                        *a = _mm256_fmadd_ps(row(o, v), c, *a);
+                    for v in 0..4 {
+                        let x = row(o, v);
+                        let lo = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(x));
+                        let hi = _mm256_castsi256_ps(_mm256_and_si256(x, high));
+                        acc[2 * v] = _mm256_fmadd_ps(lo, c, acc[2 * v]);
+                        acc[2 * v + 1] = _mm256_fmadd_ps(hi, c, acc[2 * v + 1]);
                     }
                 }
                 let inv_base = (b * self.g + p) * BK;
@@ -167,6 +179,33 @@ impl Pass<'_> {
                 let (up, lo) = unsafe { (hmax(upv), hmax(lov)) };
                 bup[b * nact + ai] = up * up * (1.0 + 1e-5);
                 lb[ai] = lb[ai].max(lo * lo * (1.0 - 1e-4));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bfloat16 table rounds to nearest even within `2⁻⁸` relative, and its words widen to the values
+    /// in order (low halves `0..8`, high halves `8..16`).
+    #[test]
+    fn bfloat16_pairs_round_to_nearest_and_widen_in_order() {
+        let widen = |h: u16| f32::from_bits((h as u32) << 16);
+        // Ties go to even: 1 + 2⁻⁸ lies halfway between 1 and 1 + 2⁻⁷.
+        assert_eq!(widen(bf16(1.0 + 2f32.powi(-8))), 1.0);
+        assert_eq!(widen(bf16(1.0 + 3.0 * 2f32.powi(-8))), 1.0 + 2f32.powi(-6));
+        let t: Vec<f32> = (0..64).map(|i| ((i * 37 % 23) as f32 - 11.3) * 0.173).collect();
+        let mut h = vec![0u16; 64];
+        to_bf16_pairs(&t, &mut h);
+        for g in 0..4 {
+            for k in 0..8 {
+                let word = h[g * 16 + 2 * k] as u32 | (h[g * 16 + 2 * k + 1] as u32) << 16;
+                let (lo, hi) = (f32::from_bits(word << 16), f32::from_bits(word & 0xffff_0000));
+                for (got, want) in [(lo, t[g * 16 + k]), (hi, t[g * 16 + 8 + k])] {
+                    assert!((got - want).abs() <= want.abs() * 2f32.powi(-8), "{got} vs {want}");
+                }
             }
         }
     }

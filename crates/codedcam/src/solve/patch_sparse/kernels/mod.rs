@@ -1,5 +1,5 @@
 //! The correlation sweep `A_pᵀ r` over all atom blocks for the active patches of a band, and its kernels:
-//! [`portable`] (stable Rust loops), [`avx2`] (AVX2 + FMA, and the F16C half-precision filter), [`avx512`]
+//! [`portable`] (stable Rust loops), [`avx2`] (AVX2 + FMA, and the bfloat16 filter), [`avx512`]
 //! (AVX-512F, and its f16 filter) and [`fp16`] (the AVX512-FP16 filter). Every exact kernel runs the same
 //! per-lane arithmetic ([`block_correlations`], [`update_best`]) compiled for its instruction set, so the two
 //! FMA kernels give bitwise the same scores.
@@ -304,16 +304,15 @@ pub(crate) fn prefetch(v: &f32) {
     let _ = v;
 }
 
-/// Converts `t` to IEEE half precision (round to nearest even) into `h` with the conversions of `isa` (not
-/// [`Isa::Scalar`]): every path gives the same bits.
+/// The half-precision table of `isa`'s filter (not [`Isa::Scalar`]): IEEE half precision (round to nearest
+/// even) for AVX-512, bfloat16 in the filter's order ([`avx2::to_bf16_pairs`]) for AVX2.
 pub(crate) fn to_half(isa: Isa, t: &[f32], h: &mut [u16]) {
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: AVX-512F was checked when the kernel was chosen.
         Isa::Avx512 => unsafe { avx512::to_half_avx512(t, h) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: AVX2 and F16C were checked when the kernel was chosen.
-        Isa::Avx2 => unsafe { avx2::to_half_f16c(t, h) },
+        Isa::Avx2 => avx2::to_bf16_pairs(t, h),
         _ => unreachable!("no half-precision table for the portable kernel"),
     }
 }
