@@ -183,7 +183,7 @@ fn to_half(table: &[f32], isa: Isa) -> LineBuf<u16> {
         .par_chunks(1 << 16)
         .map(|c| c.iter().fold(0f32, |a, &v| a.max(v.abs())))
         .reduce(|| 0.0, f32::max);
-    if !(amax <= limit) {
+    if !amax.is_finite() || amax > limit {
         return LineBuf::default();
     }
     let mut half = LineBuf::<u16>::zeroed(table.len());
