@@ -297,3 +297,65 @@ fn inconsistent_parameters_are_clear_errors() {
     );
     assert!(!out.exists());
 }
+
+/// `CODEDCAM_KERNEL` forces a correlation kernel: every kernel the processor supports reconstructs (the FMA
+/// kernels byte-identically to the default), an unknown name or one the processor lacks is a clear error
+/// (exit 2) that writes nothing.
+#[test]
+fn codedcam_kernel_forces_a_kernel_and_a_bad_one_is_an_error() {
+    use codedcam::cpu::Kernel;
+    let dir = tempfile::tempdir().unwrap();
+    let video = write_video(dir.path(), "video.npy", 9, 20, 24);
+    let sim = dir.path().join("sim");
+    let o = codedcam(&[
+        "simulate",
+        p(&video),
+        "--shutter",
+        "pixel-bump",
+        "-o",
+        p(&sim),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let run = |kernel: &str, out: &Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_codedcam"))
+            .env("CODEDCAM_KERNEL", kernel)
+            .args([
+                "reconstruct",
+                p(&sim.join("coded.npy")),
+                "--mask",
+                p(&sim.join("mask.npy")),
+                "-q",
+                "-o",
+                p(out),
+            ])
+            .output()
+            .expect("run codedcam")
+    };
+    let default = dir.path().join("default.npy");
+    let o = run("", &default);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = std::fs::read(&default).unwrap();
+    for k in Kernel::ALL {
+        let out = dir.path().join(format!("{k}.npy"));
+        let o = run(k.name(), &out);
+        if k.is_supported() {
+            assert!(o.status.success(), "{k}: {}", stderr(&o));
+            if k != Kernel::Portable {
+                assert_eq!(
+                    std::fs::read(&out).unwrap(),
+                    want,
+                    "{k} differs from the default"
+                );
+            }
+        } else {
+            assert_error(&o, &["CODEDCAM_KERNEL", k.name(), k.needs()]);
+            assert!(!out.exists(), "{k}: output written despite the error");
+        }
+    }
+    let out = dir.path().join("bogus.npy");
+    assert_error(
+        &run("sse9", &out),
+        &["CODEDCAM_KERNEL", "portable, avx2, avx512, fp16", "sse9"],
+    );
+    assert!(!out.exists());
+}

@@ -1,9 +1,9 @@
 //! The AVX2 + FMA kernels (256-bit): the exact sweep (the shared per-lane arithmetic compiled for AVX2), and
 //! the half-precision filter of later sweeps, which reads the table in bfloat16 (the upper 16 bits of an
 //! f32, rounded to nearest even: half the bytes of the f32 table) and widens it with one shift or one `and`
-//! per 8 values, then f32 multiply-adds. (An F16C conversion, `vcvtph2ps`, costs two µops per 8 values on
-//! AMD Zen 3 and bounded that filter at half the FMA rate; bfloat16 trades 3 bits of precision, covered by
-//! a wider margin, for it.)
+//! per 8 values, then f32 multiply-adds. (With IEEE half and F16C conversions, `vcvtph2ps` took most of
+//! that filter's time on AMD Zen 3; bfloat16 trades 3 bits of precision, covered by a wider margin, for
+//! cheaper widening.)
 
 use super::{block_correlations, prefetch, update_best, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
@@ -196,15 +196,23 @@ mod tests {
         // Ties go to even: 1 + 2⁻⁸ lies halfway between 1 and 1 + 2⁻⁷.
         assert_eq!(widen(bf16(1.0 + 2f32.powi(-8))), 1.0);
         assert_eq!(widen(bf16(1.0 + 3.0 * 2f32.powi(-8))), 1.0 + 2f32.powi(-6));
-        let t: Vec<f32> = (0..64).map(|i| ((i * 37 % 23) as f32 - 11.3) * 0.173).collect();
+        let t: Vec<f32> = (0..64)
+            .map(|i| ((i * 37 % 23) as f32 - 11.3) * 0.173)
+            .collect();
         let mut h = vec![0u16; 64];
         to_bf16_pairs(&t, &mut h);
         for g in 0..4 {
             for k in 0..8 {
                 let word = h[g * 16 + 2 * k] as u32 | (h[g * 16 + 2 * k + 1] as u32) << 16;
-                let (lo, hi) = (f32::from_bits(word << 16), f32::from_bits(word & 0xffff_0000));
+                let (lo, hi) = (
+                    f32::from_bits(word << 16),
+                    f32::from_bits(word & 0xffff_0000),
+                );
                 for (got, want) in [(lo, t[g * 16 + k]), (hi, t[g * 16 + 8 + k])] {
-                    assert!((got - want).abs() <= want.abs() * 2f32.powi(-8), "{got} vs {want}");
+                    assert!(
+                        (got - want).abs() <= want.abs() * 2f32.powi(-8),
+                        "{got} vs {want}"
+                    );
                 }
             }
         }
