@@ -60,7 +60,7 @@ impl<'a> Problem<'a> {
     /// of one row of patches are added left to right into a strip of that row (starting from zero), and the
     /// strips are added top to bottom into `out`. A pixel's sum therefore involves only the patches that
     /// cover it, in the same order, whatever the image around it: the estimate of a tile that holds every
-    /// patch covering its core is bitwise that of the whole image there (see [`reconstruct_tile`]). Bands of
+    /// patch covering its core is bitwise that of the whole image there (see [`reconstruct_tile`](super::reconstruct_tile)). Bands of
     /// rows are solved in parallel; the strips are added in order, sub-frames in parallel.
     pub(crate) fn solve(
         &self,

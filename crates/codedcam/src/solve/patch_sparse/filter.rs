@@ -109,6 +109,10 @@ impl Pass<'_> {
     /// score of every atom then lies in `[(|c̃| − Δ)²/q, (|c̃| + Δ)²/q]` (with slack for the f32 rounding of
     /// the score), so a skipped block holds no atom scoring at least the best one, and the selection, hence
     /// the result, is bitwise unchanged.
+    ///
+    /// # Safety
+    /// AVX-512F, AVX2 and FMA must be available, and with `FP16` also AVX512-FP16 and AVX512-BW, and `h` must
+    /// hold the active patches' half-precision inputs ([`half_residuals`](super::kernels::fp16::half_residuals)).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(crate) unsafe fn run_avx512_half<const FP16: bool>(

@@ -62,6 +62,9 @@ pub(crate) fn to_bf16_pairs(t: &[f32], h: &mut [u16]) {
 }
 
 /// The largest of the eight lanes.
+///
+/// # Safety
+/// AVX must be available.
 #[inline(always)]
 unsafe fn hmax(v: __m256) -> f32 {
     let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));

@@ -263,7 +263,7 @@ impl Pass<'_> {
     /// ([`fp16_group`]), and the next block is prefetched into L2 a group at a time. The last group reduces
     /// each patch's sums to `a = max_l |ĉ_l|·s_l`, in half precision, with `s_l = √inv_l` rounded to half
     /// precision (`sinv16`). With `x_l = |ĉ_l|·√inv_l`, the roundings give `x_l ≤ (a + 2⁻²⁵)(1 + 2.01u)` and
-    /// `max_l x_l ≥ (a − 2⁻²⁵)(1 − 2u)` (`u = 2⁻¹¹`; `√inv ≥ 2⁻¹⁴` by [`fp16_allowed`]), and the block's best
+    /// `max_l x_l ≥ (a − 2⁻²⁵)(1 − 2u)` (`u = 2⁻¹¹`; `√inv ≥ 2⁻¹⁴` by [`fp16_allowed`](crate::solve::patch_sparse::filter::fp16_allowed)), and the block's best
     /// true normalised correlation lies within `‖r‖·(rel + abs·s_max)` of `max_l x_l` ([`fp16_margins`]). A
     /// block with a value out of half-precision range (`s_max` near 65 504, or `a` infinite) gives no lower
     /// bound and is always recomputed.
