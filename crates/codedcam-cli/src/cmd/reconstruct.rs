@@ -318,7 +318,8 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         warm_start: a.warm_start.parse().context("--warm-start")?,
         schedule,
         clip: !a.no_clip,
-        ..a.omp.options(threads)
+        // The pool is built once for the command, below, not per library call.
+        ..a.omp.options(None)
     };
     options.validate(solver).context(match solver {
         Solver::Omp => "--sparsity / --tolerance / --stride",
@@ -341,15 +342,18 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         }
         bar.set_position(p.done as u64);
     };
-    let (estimate, info) = method::reconstruct(
-        solver,
-        &mask,
-        coded.view(),
-        dict.as_ref(),
-        &options,
-        None,
-        Some(&observer),
-    )
+    let (estimate, info) = codedcam::parallel::with_threads(threads, || {
+        method::reconstruct(
+            solver,
+            &mask,
+            coded.view(),
+            dict.as_ref(),
+            &options,
+            None,
+            Some(&observer),
+        )
+    })
+    .context("--threads")?
     .with_context(|| format!("reconstructing ({})", solver_context(solver)))?;
     bar.finish_and_clear();
     match info {
