@@ -7,8 +7,8 @@ mod budget;
 mod cmd;
 mod dictfile;
 mod input;
-mod progress;
 mod out;
+mod progress;
 
 use clap::Parser;
 use std::io::Write;

@@ -139,18 +139,20 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 (case.frames, case.height, case.width),
                 8,
             )?;
-            let (r, info, peaks, cpu) = with_threads(crate::budget::threads(a.threads)?, || -> Result<_> {
-                let threads = current_threads();
-                let probe = |n: usize| (!no_peak).then(|| fma_peak(n, Duration::from_millis(700)));
-                let (before, one) = (probe(threads), probe(1));
-                let cpu0 = cpu_seconds();
-                let (r, info) =
-                    reconstruct_case(&case, None).context("running the benchmark case")?;
-                let cpu = cpu0.zip(cpu_seconds()).map(|(a, b)| b - a);
-                let after = probe(threads);
-                Ok((r, info, before.zip(after).zip(one), cpu))
-            })
-            .context("--threads")??;
+            let (r, info, peaks, cpu) =
+                with_threads(crate::budget::threads(a.threads)?, || -> Result<_> {
+                    let threads = current_threads();
+                    let probe =
+                        |n: usize| (!no_peak).then(|| fma_peak(n, Duration::from_millis(700)));
+                    let (before, one) = (probe(threads), probe(1));
+                    let cpu0 = cpu_seconds();
+                    let (r, info) =
+                        reconstruct_case(&case, None).context("running the benchmark case")?;
+                    let cpu = cpu0.zip(cpu_seconds()).map(|(a, b)| b - a);
+                    let after = probe(threads);
+                    Ok((r, info, before.zip(after).zip(one), cpu))
+                })
+                .context("--threads")??;
             outln!("{}", machine_line())?;
             outln!(
                 "reconstruct {}x{} T={} K={} M={} L={} stride {} sparsity {} ({:?}, {} kernel)",
@@ -167,7 +169,11 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             )?;
             outln!(
                 "  {} patches in {:.2} s ({:.0} patches/s; set-up {:.2} s), {:.2} atoms/patch",
-                r.patches, r.seconds, r.patches_per_second, r.setup_seconds, r.mean_atoms
+                r.patches,
+                r.seconds,
+                r.patches_per_second,
+                r.setup_seconds,
+                r.mean_atoms
             )?;
             if let Some(c) = cpu {
                 outln!(
