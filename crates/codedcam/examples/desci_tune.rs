@@ -17,7 +17,7 @@ fn main() {
     let sched: Vec<Stage> = args
         .get(1)
         .map(|s| s.as_str())
-        .unwrap_or("25:10,12:10,6:10")
+        .unwrap_or("25:10,12:10,6:10,3:10")
         .split(',')
         .map(|p| {
             let (g, i) = p.split_once(':').unwrap();

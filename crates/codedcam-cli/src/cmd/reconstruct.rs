@@ -123,7 +123,7 @@ pub struct ReconstructArgs {
     /// more flicker and blurs fast motion more) [default: 1]
     #[arg(long, value_name = "W")]
     temporal_weight: Option<f32>,
-    /// desci: the schedule; fast = codedcam's (GAP-TV warm start, then noise levels 25, 12, 6 grey levels
+    /// desci: the schedule; fast = codedcam's (GAP-TV warm start, then noise levels 25, 12, 6, 3 grey levels
     /// with 10 iterations each: under a minute per 256x256x8 image on 2 cores), paper = DeSCI's published one
     /// (GAP-TV 100 iterations, then 100, 50, 25, 12, 6 grey levels with 60 iterations each, block matching
     /// every 20: tens of minutes)

@@ -465,8 +465,9 @@ pub enum SolverInfo {
     Desci(GapTvInfo, PnpInfo),
 }
 
-/// desci's fast schedule: (noise level in 8-bit grey levels, iterations), after a GAP-TV warm start.
-pub const DESCI_FAST_SCHEDULE: [(f32, usize); 3] = [(25.0, 10), (12.0, 10), (6.0, 10)];
+/// desci's fast schedule: (noise level in 8-bit grey levels, iterations), after a GAP-TV warm start; chosen
+/// on synthetic scenes through a CACTI shifting mask (see the README), never on the benchmark scenes.
+pub const DESCI_FAST_SCHEDULE: [(f32, usize); 4] = [(25.0, 10), (12.0, 10), (6.0, 10), (3.0, 10)];
 
 /// Observer of [`SolverProgress`]; called from worker threads.
 pub type SolverObserver<'a> = &'a (dyn Fn(SolverProgress) + Sync);
