@@ -629,7 +629,7 @@ fn new_solvers_run_from_the_cli_and_refuse_bad_settings_cleanly() {
             "--schedule",
         ),
         (
-            vec!["--solver", "gap-tv3", "--temporal-weight", "-1"],
+            vec!["--solver", "gap-tv3", "--temporal-weight=-1"],
             "--temporal-weight",
         ),
         (

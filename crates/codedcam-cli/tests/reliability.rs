@@ -813,11 +813,11 @@ fn a_torn_checkpoint_pair_is_refused_on_resume() {
         a.extend_from_slice(extra);
         codedcam(&a)
     };
-    ok(&args(&[]));
+    ok(&args(&["--keep-checkpoint"]));
     let ckpt = dir.path().join("d.checkpoint.npy");
     assert!(ckpt.is_file());
     // The same pair resumes (and stops at once: 2 iterations are done).
-    ok(&args(&["--resume"]));
+    ok(&args(&["--resume", "--keep-checkpoint"]));
     // The checkpoint of another iteration (a stop between the two writes): refused.
     let other = codedcam_io::inputs::load_dictionary(&ckpt).unwrap();
     let atoms = other.to_array4();

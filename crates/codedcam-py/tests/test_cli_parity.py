@@ -135,6 +135,9 @@ def captures(scene_file, tmp_path_factory):
     ("thin-out", ["--solver", "thin-out"], dict(solver="thin-out")),
     ("grid", ["--solver", "flexible-voxels"], dict(solver="flexible-voxels")),
     ("bernoulli", ["--solver", "p2c2"], dict(solver="p2c2")),
+    ("pixel-bump", ["--solver", "gap-tv3", "--iterations", 10, "--temporal-weight", 0.5],
+     dict(solver="gap-tv3", iterations=10, temporal_weight=0.5)),
+    ("bernoulli", ["--solver", "desci", "--schedule", "25:2,12:2"], dict(solver="desci", schedule=[(25, 2), (12, 2)])),
 ])
 def test_reconstruct(captures, kind, args, kw, tmp):
     sim = captures / kind

@@ -190,14 +190,15 @@ impl Output {
         })
     }
 
-    /// A video output (see [`save_video`]): a file for `.npy` and `.gif`, a folder of PNG frames otherwise.
+    /// A video output (see [`save_video`]): a file for `.npy`, `.tif`/`.tiff` and `.gif`, a folder of PNG
+    /// frames otherwise.
     pub fn video(target: &std::path::Path, flag: &str) -> Result<Self> {
         use anyhow::Context;
         let ext = target
             .extension()
             .and_then(|e| e.to_str())
             .map(str::to_ascii_lowercase);
-        if matches!(ext.as_deref(), Some("npy" | "gif")) {
+        if matches!(ext.as_deref(), Some("npy" | "gif" | "tif" | "tiff")) {
             return Self::file(target, flag);
         }
         let mut set = codedcam_io::atomic::Outputs::new();

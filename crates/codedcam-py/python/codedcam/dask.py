@@ -126,7 +126,8 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
                 layout: str = "stack", sparsity: int = codedcam._SPARSITY, tolerance: float = codedcam._TOLERANCE,
                 stride: int = codedcam._STRIDE, iterations: Optional[int] = None,
                 tv_weight: Optional[float] = None, tv_weight_final: Optional[float] = None,
-                threads: Optional[int] = 1, clip: bool = codedcam._CLIP) -> da.Array:
+                threads: Optional[int] = 1, clip: bool = codedcam._CLIP, temporal_weight: Optional[float] = None,
+                preset: str = "fast", schedule: Optional[List[Tuple[float, int]]] = None) -> da.Array:
     """Reconstructs every coded image of ``coded`` ``(N, H, W)`` ``float32`` (a Dask array, or a NumPy array
     taken as one chunk per image) through ``mask`` ``(T, H, W)``, lazily: a Dask array ``(N, T, H, W)``
     ``float32`` (``layout="stack"``) or ``(N*T, H, W)`` (``layout="flat"``, the videos one after the other),
@@ -188,8 +189,9 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
                              f"M - 1 = {halo} pixels; use larger chunks (chunks {chunks})")
     options: Dict[str, Any] = dict(sparsity=sparsity, tolerance=tolerance, stride=stride, threads=threads,
                                    clip=clip)
-    if solver != "omp":  # whole images only (checked above): the GAP-TV settings apply
-        options.update(iterations=iterations, tv_weight=tv_weight, tv_weight_final=tv_weight_final)
+    if solver != "omp":  # whole images only (checked above): the iterative solvers' settings apply
+        options.update(iterations=iterations, tv_weight=tv_weight, tv_weight_final=tv_weight_final,
+                       temporal_weight=temporal_weight, preset=preset, schedule=schedule)
     out = da.map_overlap(
         _block_task, coded, depth={0: 0, 1: halo, 2: halo}, boundary="none", trim=False,
         allow_rechunk=False, dtype=np.float32, new_axis=[1],
