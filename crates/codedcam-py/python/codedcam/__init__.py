@@ -174,7 +174,7 @@ def solvers() -> List[str]:
     """The reconstruction methods.
 
     >>> codedcam.solvers()
-    ['omp', 'gap-tv', 'thin-out', 'flexible-voxels', 'p2c2']
+    ['omp', 'gap-tv', 'thin-out', 'flexible-voxels', 'p2c2', 'gap-tv3', 'desci']
     """
     return _n.solvers()
 
