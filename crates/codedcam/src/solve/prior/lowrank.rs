@@ -785,19 +785,7 @@ impl Denoiser for LowRankDenoiser {
         sigma: f32,
         mut out: ArrayViewMut3<'_, f32>,
     ) -> Result<()> {
-        if noisy.shape() != out.shape() {
-            return Err(Error::shape(
-                "denoiser output vs input",
-                fmt_shape(noisy.shape()),
-                fmt_shape(out.shape()),
-            ));
-        }
-        if !(sigma.is_finite() && sigma >= 0.0) {
-            return Err(Error::param(
-                "sigma",
-                format!("the noise level must be finite and non-negative, got {sigma}"),
-            ));
-        }
+        super::check_io(&noisy, &out, sigma, "sigma")?;
         let dim = noisy.dim();
         let (p, n) = self.params.patch_for(sigma);
         if dim.1 < p || dim.2 < p {

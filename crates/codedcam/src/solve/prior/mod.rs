@@ -15,7 +15,8 @@
 pub mod lowrank;
 pub mod tv;
 
-use crate::Result;
+use crate::video::fmt_shape;
+use crate::{Error, Result};
 use ndarray::{ArrayView3, ArrayViewMut3};
 
 pub use lowrank::{LowRankDenoiser, LowRankParams};
@@ -49,4 +50,28 @@ pub trait Denoiser: Send {
 
     /// Forgets any state kept from earlier calls.
     fn reset(&mut self) {}
+}
+
+/// The checks every denoiser makes first: `out` has the shape of `noisy`, and the noise level (the
+/// parameter `name`) is finite and non-negative.
+pub(crate) fn check_io(
+    noisy: &ArrayView3<'_, f32>,
+    out: &ArrayViewMut3<'_, f32>,
+    sigma: f32,
+    name: &str,
+) -> Result<()> {
+    if noisy.shape() != out.shape() {
+        return Err(Error::shape(
+            "denoiser output vs input",
+            fmt_shape(noisy.shape()),
+            fmt_shape(out.shape()),
+        ));
+    }
+    if !(sigma.is_finite() && sigma >= 0.0) {
+        return Err(Error::param(
+            name,
+            format!("must be finite and non-negative, got {sigma}"),
+        ));
+    }
+    Ok(())
 }

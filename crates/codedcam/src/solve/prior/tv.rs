@@ -14,27 +14,9 @@
 use super::Denoiser;
 use crate::solve::gap_tv::TvDenoiser;
 use crate::solve::tv::{denoise_chambolle, denoise_clipping, TvScratch, CHAMBOLLE_EPS};
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{ArrayView3, ArrayViewMut3, Axis};
 use rayon::prelude::*;
-
-fn check_io(noisy: &ArrayView3<'_, f32>, out: &ArrayViewMut3<'_, f32>, weight: f32) -> Result<()> {
-    if noisy.shape() != out.shape() {
-        return Err(Error::shape(
-            "denoiser output vs input",
-            fmt_shape(noisy.shape()),
-            fmt_shape(out.shape()),
-        ));
-    }
-    if !(weight.is_finite() && weight >= 0.0) {
-        return Err(Error::param(
-            "tv-weight",
-            format!("the TV weight must be finite and non-negative, got {weight}"),
-        ));
-    }
-    Ok(())
-}
 
 /// 2D TV on every sub-frame (in parallel), the denoiser of GAP-TV.
 ///
@@ -80,7 +62,7 @@ impl Denoiser for Tv2Denoiser {
         sigma: f32,
         mut out: ArrayViewMut3<'_, f32>,
     ) -> Result<()> {
-        check_io(&noisy, &out, sigma)?;
+        super::check_io(&noisy, &out, sigma, "tv-weight")?;
         let (t, h, w) = noisy.dim();
         if self.scratch.len() != t || self.scratch.first().map(|s| s.dim()) != Some((h, w)) {
             self.scratch = (0..t).map(|_| TvScratch::new(h, w)).collect();
@@ -149,7 +131,7 @@ impl Denoiser for Tv3Denoiser {
         sigma: f32,
         mut out: ArrayViewMut3<'_, f32>,
     ) -> Result<()> {
-        check_io(&noisy, &out, sigma)?;
+        super::check_io(&noisy, &out, sigma, "tv-weight")?;
         let wt = self.temporal_weight;
         if !(wt.is_finite() && wt >= 0.0) {
             return Err(Error::param(
