@@ -327,17 +327,7 @@ fn gap_loop(
                 .for_each(|e, &yv, &bv, &ir| *e = (yv - bv) * ir);
         }
         // x = θ + λ Φᵀ e.
-        let step = p.step;
-        Zip::from(x.axis_iter_mut(Axis(0)))
-            .and(theta.axis_iter(Axis(0)))
-            .and(mask.axis_iter(Axis(0)))
-            .for_each(|mut xf, th, sf| {
-                Zip::from(&mut xf)
-                    .and(&th)
-                    .and(&sf)
-                    .and(&e)
-                    .for_each(|xv, &tv, &sv, &ev| *xv = tv + step * sv * ev);
-            });
+        crate::solve::pnp::project(&mut x, theta.view(), &mask, &e, p.step);
         // Residual of the projected estimate (reported to the observer).
         let residual = if observer.is_some() {
             op.apply_into(x.view(), b.view_mut())?;

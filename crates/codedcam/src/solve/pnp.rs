@@ -188,19 +188,19 @@ pub struct PnpInfo {
 /// The observer of [`reconstruct`]: called after every iteration; `Break` stops the run.
 pub type Observer<'a> = &'a (dyn Fn(&PnpReport) -> ControlFlow<()> + Sync);
 
+/// `‖y − Φx‖ / ynorm`, with `b` as scratch for `Φx`.
 fn residual(
     op: &CodedExposure,
     y: ArrayView2<'_, f32>,
+    ynorm: f64,
     x: &Array3<f32>,
     b: &mut Array2<f32>,
 ) -> Result<f64> {
     op.apply_into(x.view(), b.view_mut())?;
-    let (mut num, mut den) = (0f64, 0f64);
-    Zip::from(&y).and(&*b).for_each(|&yv, &bv| {
-        num += ((yv - bv) as f64).powi(2);
-        den += (yv as f64).powi(2);
-    });
-    Ok(num.sqrt() / den.sqrt().max(1e-30))
+    let num = Zip::from(&y)
+        .and(&*b)
+        .fold(0f64, |a, &yv, &bv| a + ((yv - bv) as f64).powi(2));
+    Ok(num.sqrt() / ynorm)
 }
 
 /// Plug-and-play reconstruction of the video behind `coded` through `op` with the prior `denoiser`.
@@ -265,6 +265,12 @@ pub fn reconstruct(
             1.0 / r
         }
     });
+    let ynorm = coded
+        .iter()
+        .map(|&v| (v as f64) * (v as f64))
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-30);
     let mut ybar = coded.to_owned();
     let mut b = Array2::<f32>::zeros((h, w));
     let mut e = Array2::<f32>::zeros((h, w));
@@ -294,7 +300,7 @@ pub fn reconstruct(
                         .and(&b)
                         .and(&inv_r)
                         .for_each(|e, &a, &bv, &ir| *e = (a - bv) * ir);
-                    project(&mut x, &theta, &mask, &e, step);
+                    project(&mut x, theta.view(), &mask, &e, step);
                     denoiser.denoise(x.view(), stage.sigma, theta.view_mut())?;
                 }
                 Scheme::Admm { .. } => {
@@ -309,7 +315,7 @@ pub fn reconstruct(
                         .and(&b)
                         .and(&inv_r)
                         .for_each(|e, &a, &bv, &ir| *e = (a - bv) * ir);
-                    project(&mut x, &v, &mask, &e, step);
+                    project(&mut x, v.view(), &mask, &e, step);
                     Zip::from(&mut v)
                         .and(&x)
                         .and(&dual)
@@ -330,7 +336,7 @@ pub fn reconstruct(
                     iteration: done,
                     iterations: total,
                     sigma: stage.sigma,
-                    residual: residual(op, coded, &theta, &mut b)?,
+                    residual: residual(op, coded, ynorm, &theta, &mut b)?,
                 };
                 if obs(&report).is_break() {
                     stopped = true;
@@ -339,7 +345,7 @@ pub fn reconstruct(
             }
         }
     }
-    let res = residual(op, coded, &theta, &mut b)?;
+    let res = residual(op, coded, ynorm, &theta, &mut b)?;
     Ok((
         theta,
         PnpInfo {
@@ -351,11 +357,11 @@ pub fn reconstruct(
     ))
 }
 
-/// `x = base + λ S ⊙ e` for every sub-frame.
-fn project(
+/// `x = base + λ S ⊙ e` for every sub-frame (the projection step GAP-TV shares).
+pub(crate) fn project(
     x: &mut Array3<f32>,
-    base: &Array3<f32>,
-    mask: &ndarray::ArrayView3<'_, f32>,
+    base: ArrayView3<'_, f32>,
+    mask: &ArrayView3<'_, f32>,
     e: &Array2<f32>,
     step: f32,
 ) {

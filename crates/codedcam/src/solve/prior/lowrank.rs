@@ -719,8 +719,6 @@ fn shrink_all(x: &[f32], mt: &Matches, sigma: f32, c: f32, out: &mut [f32]) -> R
     let n = mt.n;
     let c_w = c as f64 * (n as f64).sqrt() * 2.0 * (sigma as f64) * (sigma as f64);
     let keys_per_row = nt * mt.key_cols.len();
-    let r = (mt.idx.len() / n / keys_per_row).max(1); // key rows
-    debug_assert_eq!(r, mt.key_rows.len());
     let bands: Vec<(usize, usize)> = (0..mt.key_rows.len())
         .step_by(BAND_ROWS)
         .map(|b| (b, (b + BAND_ROWS).min(mt.key_rows.len())))
