@@ -1,7 +1,9 @@
 use crate::{dictfile, input};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use codedcam::solve::method::{self, Solver, SolverInfo, SolverOptions, SolverProgress};
+use codedcam::solve::method::{
+    self, Preset, Solver, SolverInfo, SolverOptions, SolverProgress, WarmStart,
+};
 use codedcam::solve::patch_sparse::PatchSparseParams;
 use codedcam::video::{fmt_shape, Video};
 use std::path::PathBuf;
@@ -127,12 +129,12 @@ pub struct ReconstructArgs {
     /// with 10 iterations each: under a minute per 256x256x8 image on 2 cores), paper = DeSCI's published one
     /// (GAP-TV 100 iterations, then 100, 50, 25, 12, 6 grey levels with 60 iterations each, block matching
     /// every 20: tens of minutes)
-    #[arg(long, value_name = "P", default_value = "fast", value_parser = ["fast", "paper"])]
-    preset: String,
+    #[arg(long, value_name = "P", default_value = "fast", value_parser = |s: &str| s.parse::<Preset>())]
+    preset: Preset,
     /// desci: the warm start: gap-tv (DeSCI's) or gap-tv3 (better on single-bump pixel masks, whose 2D-TV
     /// estimate flickers)
-    #[arg(long, value_name = "S", default_value = "gap-tv", value_parser = ["gap-tv", "gap-tv3"])]
-    warm_start: String,
+    #[arg(long, value_name = "S", default_value = "gap-tv", value_parser = |s: &str| s.parse::<WarmStart>())]
+    warm_start: WarmStart,
     /// desci: a schedule of your own instead of the preset's, as GREY:ITERATIONS,... (noise level of the
     /// low-rank prior in 8-bit grey levels, falling; more iterations and lower final levels buy detail at
     /// the cost of time), e.g. 25:10,12:10,6:10
@@ -314,8 +316,8 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         tv_weight: a.tv_weight,
         tv_weight_final: a.tv_weight_final,
         temporal_weight: a.temporal_weight,
-        preset: a.preset.parse().context("--preset")?,
-        warm_start: a.warm_start.parse().context("--warm-start")?,
+        preset: a.preset,
+        warm_start: a.warm_start,
         schedule,
         clip: !a.no_clip,
         // The pool is built once for the command, below, not per library call.
