@@ -105,7 +105,7 @@ fn decode_f16(bytes: &[u8], name: &str) -> Result<Dictionary> {
         .map_err(|e| bad(format!("corrupt embedded file: {e}")))?;
     let atoms = Array2::from_shape_vec((k, t * m * m), data.into_iter().map(f32::from).collect())
         .map_err(|e| bad(e.to_string()))?;
-    Dictionary::normalized(atoms, t, m).map_err(|e| bad(e.to_string()))
+    Dictionary::normalized(atoms, t, m).map_err(|e| Error::library(name, "embedded dictionary", e))
 }
 
 /// Encodes a dictionary as a float16 `(K, T, M, M)` `.npy` image, the storage of the shipped dictionaries

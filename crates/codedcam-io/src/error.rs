@@ -31,6 +31,8 @@ pub enum ErrorKind {
     Unsupported,
     /// See [`Error::Io`].
     Io,
+    /// See [`Error::Library`].
+    Library,
 }
 
 /// An error of this crate. It displays as `"{path}: {message}"`.
@@ -86,6 +88,19 @@ pub enum Error {
         /// What is wrong and what was expected.
         message: String,
     },
+    /// The library refused what the file holds (a shape, a parameter, a non-finite value): its
+    /// [`codedcam::Error`] is kept as the source, with its structured fields, and `context` says what was
+    /// being done (empty when the library's message says it all).
+    #[error("{}: {}{source}", path.display(), if context.is_empty() { String::new() } else { format!("{context}: ") })]
+    Library {
+        /// The file concerned.
+        path: PathBuf,
+        /// What was being done with it, e.g. "not a valid dictionary"; may be empty.
+        context: Box<str>,
+        /// The library's error.
+        #[source]
+        source: codedcam::Error,
+    },
     /// An operating-system I/O error; `what` says what was being done ("cannot open", ...).
     #[error("{}: {what}: {source}", path.display())]
     Io {
@@ -121,6 +136,11 @@ impl Error {
                 what: message.clone(),
                 source: std::io::Error::other(message),
             },
+            ErrorKind::Library => Error::Library {
+                path,
+                context: "".into(),
+                source: codedcam::Error::Infeasible(message),
+            },
         }
     }
 
@@ -139,6 +159,29 @@ impl Error {
         }
     }
 
+    /// An [`Error::Library`]: the library's error `source` about the file at `path`, in `context` (may be
+    /// empty).
+    ///
+    /// ```
+    /// use std::error::Error as _;
+    /// let lib = codedcam::Error::shape("mask", &[9, 4, 4], &[8, 4, 4]);
+    /// let e = codedcam_io::Error::library("m.npy", "as a mask", lib.clone());
+    /// assert_eq!(e.to_string(), format!("m.npy: as a mask: {lib}"));
+    /// let src = e.source().unwrap().downcast_ref::<codedcam::Error>().unwrap();
+    /// assert!(matches!(src, codedcam::Error::Shape { got, .. } if got == &[8, 4, 4]));
+    /// ```
+    pub fn library(
+        path: impl AsRef<Path>,
+        context: impl Into<String>,
+        source: codedcam::Error,
+    ) -> Self {
+        Error::Library {
+            path: path.as_ref().to_path_buf(),
+            context: context.into().into_boxed_str(),
+            source,
+        }
+    }
+
     /// The group this error belongs to.
     ///
     /// ```
@@ -153,6 +196,7 @@ impl Error {
             Error::Limits { .. } => ErrorKind::Limits,
             Error::Unsupported { .. } => ErrorKind::Unsupported,
             Error::Io { .. } => ErrorKind::Io,
+            Error::Library { .. } => ErrorKind::Library,
         }
     }
 
@@ -169,7 +213,8 @@ impl Error {
             | Error::Parameter { path, .. }
             | Error::Limits { path, .. }
             | Error::Unsupported { path, .. }
-            | Error::Io { path, .. } => path,
+            | Error::Io { path, .. }
+            | Error::Library { path, .. } => path,
         }
     }
 
@@ -181,9 +226,22 @@ impl Error {
             | Error::Parameter { path, .. }
             | Error::Limits { path, .. }
             | Error::Unsupported { path, .. }
-            | Error::Io { path, .. } => *path = new.to_path_buf(),
+            | Error::Io { path, .. }
+            | Error::Library { path, .. } => *path = new.to_path_buf(),
         }
         self
+    }
+}
+
+/// A library error about no file in particular (an in-memory conversion); the reader that called it puts
+/// the file's path in (`Error::at`).
+impl From<codedcam::Error> for Error {
+    fn from(source: codedcam::Error) -> Self {
+        Error::Library {
+            path: PathBuf::new(),
+            context: "".into(),
+            source,
+        }
     }
 }
 

@@ -2,7 +2,7 @@
 //! from files or built-in scenes (`scene:NAME[:TxHxW[:SEED]]`), shutter masks (binary or measured),
 //! coded images (one image of an `(N, H, W)` stack), and dictionary files `(K, T, M, M)`.
 
-use crate::error::{parameter, Result};
+use crate::error::{parameter, Error, Result};
 use crate::Scale;
 use codedcam::dict::Dictionary;
 use codedcam::scene::{self, SceneKind};
@@ -49,9 +49,7 @@ pub fn load_video_spec(spec: &str, var: Option<&str>) -> Result<Video> {
         let bad = |m: String| parameter(Path::new(spec), m);
         let mut parts = rest.splitn(3, ':');
         let name = parts.next().unwrap_or_default();
-        let kind: SceneKind = name
-            .parse()
-            .map_err(|e: codedcam::Error| bad(e.to_string()))?;
+        let kind: SceneKind = name.parse().map_err(|e| Error::library(spec, "", e))?;
         let (t, h, w) = match parts.next() {
             None => SCENE_DEFAULT,
             Some(size) => {
@@ -69,11 +67,11 @@ pub fn load_video_spec(spec: &str, var: Option<&str>) -> Result<Video> {
             .iter()
             .fold(12u128, |acc, &d| acc.saturating_mul(d as u128));
         crate::limits::check_memory(spec, &format!("rendering a {t}x{h}x{w} scene"), bytes)?;
-        return scene::render(kind, seed, t, h, w).map_err(|e| bad(e.to_string()));
+        return scene::render(kind, seed, t, h, w).map_err(|e| Error::library(spec, "", e));
     }
     let v = crate::load_video(spec, var)?;
     codedcam::video::check_unit_range("video", v.view())
-        .map_err(|e| parameter(Path::new(spec), e.to_string()))?;
+        .map_err(|e| Error::library(spec, "", e))?;
     Ok(v)
 }
 
@@ -108,7 +106,7 @@ pub fn load_any_mask(path: impl AsRef<Path>, var: Option<&str>) -> Result<Mask> 
             return Ok(Mask::Binary(m));
         }
     }
-    Mask::classify(raw).map_err(|e| parameter(path, e.to_string()))
+    Mask::classify(raw).map_err(|e| Error::library(path, "", e))
 }
 
 /// Loads one coded image `(H, W)` in `f32` (stored values, no scaling) from a file holding an image
@@ -174,7 +172,7 @@ pub fn load_coded_image(
         }
     };
     codedcam::video::check_finite("coded image", img.view())
-        .map_err(|e| parameter(path, e.to_string()))?;
+        .map_err(|e| Error::library(path, "", e))?;
     Ok(img)
 }
 
@@ -215,7 +213,7 @@ pub fn load_dictionary(path: impl AsRef<Path>) -> Result<Dictionary> {
     let a = a
         .into_dimensionality::<ndarray::Ix4>()
         .expect("checked 4-D");
-    Dictionary::from_array4(a).map_err(|e| parameter(path, format!("not a valid dictionary: {e}")))
+    Dictionary::from_array4(a).map_err(|e| Error::library(path, "not a valid dictionary", e))
 }
 
 /// Writes a dictionary as `(K, T, M, M)` `f32` `.npy`, atomically.

@@ -14,15 +14,20 @@ use thiserror::Error as ThisError;
 /// ```
 #[derive(Debug, ThisError, Clone, PartialEq)]
 pub enum Error {
-    /// Two arrays (or an array and a parameter) disagree in shape.
-    #[error("shape mismatch for {what}: expected {expected}, got {got}")]
+    /// Two arrays (or an array and a parameter) disagree in shape. The shapes are kept as numbers: `got` is
+    /// the shape that was found, `expected` the shape it should have had (or, where no single shape is
+    /// expected, the rule it breaks).
+    #[error(
+        "shape mismatch for {what}: expected {expected}, got {}",
+        crate::video::fmt_shape(got)
+    )]
     Shape {
         /// What was being checked, e.g. "mask vs video".
         what: String,
-        /// The expected shape, human readable.
-        expected: String,
-        /// The shape that was found.
-        got: String,
+        /// The expected shape, or the rule.
+        expected: Expected,
+        /// The shape that was found (for a flat buffer, its length).
+        got: Vec<usize>,
     },
     /// A parameter is out of its valid range or inconsistent with another one.
     #[error("invalid {name}: {reason}")]
@@ -61,22 +66,78 @@ impl Error {
         }
     }
 
-    /// Shorthand for [`Error::Shape`].
+    /// Shorthand for [`Error::Shape`]: `expected` is a shape (a slice or an array of sizes) or a rule (text).
     ///
     /// ```
-    /// let e = codedcam::Error::shape("mask", "(9, 4, 4)", "(8, 4, 4)");
-    /// assert!(e.to_string().contains("expected (9, 4, 4)"));
+    /// use codedcam::{Error, error::Expected};
+    /// let e = Error::shape("mask", &[9, 4, 4], &[8, 4, 4]);
+    /// assert_eq!(e.to_string(), "shape mismatch for mask: expected (9, 4, 4), got (8, 4, 4)");
+    /// let Error::Shape { expected, got, .. } = e else { unreachable!() };
+    /// assert_eq!((expected, got), (Expected::Shape(vec![9, 4, 4]), vec![8, 4, 4]));
+    /// let e = Error::shape("mask", "a non-empty (T, H, W) array", &[0, 4, 4]);
+    /// assert!(matches!(e, Error::Shape { expected: Expected::Rule(_), .. }));
     /// ```
-    pub fn shape(
-        what: impl Into<String>,
-        expected: impl Into<String>,
-        got: impl Into<String>,
-    ) -> Self {
+    pub fn shape(what: impl Into<String>, expected: impl Into<Expected>, got: &[usize]) -> Self {
         Error::Shape {
             what: what.into(),
             expected: expected.into(),
-            got: got.into(),
+            got: got.to_vec(),
         }
+    }
+}
+
+/// What a shape was expected to be: one shape, or a rule that no single shape states (e.g. "a non-empty
+/// (T, H, W) array", "at least 16 x 16 pixels").
+///
+/// ```
+/// use codedcam::error::Expected;
+/// assert_eq!(Expected::from(&[2, 3][..]).to_string(), "(2, 3)");
+/// assert_eq!(Expected::from("at least one frame").to_string(), "at least one frame");
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Expected {
+    /// This shape exactly.
+    Shape(Vec<usize>),
+    /// A rule, in words.
+    Rule(String),
+}
+
+impl std::fmt::Display for Expected {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Expected::Shape(s) => f.write_str(&crate::video::fmt_shape(s)),
+            Expected::Rule(r) => f.write_str(r),
+        }
+    }
+}
+
+impl From<&[usize]> for Expected {
+    fn from(s: &[usize]) -> Self {
+        Expected::Shape(s.to_vec())
+    }
+}
+
+impl<const N: usize> From<&[usize; N]> for Expected {
+    fn from(s: &[usize; N]) -> Self {
+        Expected::Shape(s.to_vec())
+    }
+}
+
+impl From<Vec<usize>> for Expected {
+    fn from(s: Vec<usize>) -> Self {
+        Expected::Shape(s)
+    }
+}
+
+impl From<&str> for Expected {
+    fn from(r: &str) -> Self {
+        Expected::Rule(r.to_string())
+    }
+}
+
+impl From<String> for Expected {
+    fn from(r: String) -> Self {
+        Expected::Rule(r)
     }
 }
 

@@ -39,7 +39,7 @@
 //! assert!(report.psnr_volume <= report.psnr);
 //! ```
 
-use crate::video::{check_finite, fmt_shape};
+use crate::video::check_finite;
 use crate::{Error, Result};
 use ndarray::{Array2, ArrayView, ArrayView2, ArrayView3, Axis, Dimension};
 use rayon::prelude::*;
@@ -89,15 +89,15 @@ fn check_pair<D: Dimension>(
     if truth.shape() != est.shape() {
         return Err(Error::shape(
             "estimate vs ground truth",
-            fmt_shape(truth.shape()),
-            fmt_shape(est.shape()),
+            truth.shape(),
+            est.shape(),
         ));
     }
     if truth.is_empty() {
         return Err(Error::shape(
             "ground truth",
             "a non-empty array",
-            fmt_shape(truth.shape()),
+            truth.shape(),
         ));
     }
     check_finite("ground truth", truth.view())?;
@@ -110,7 +110,7 @@ fn check_ssim_size(h: usize, w: usize) -> Result<()> {
         return Err(Error::shape(
             "frame for SSIM",
             format!("at least ({SSIM_WINDOW}, {SSIM_WINDOW}) pixels, the size of the SSIM window"),
-            fmt_shape(&[h, w]),
+            &[h, w],
         ));
     }
     Ok(())

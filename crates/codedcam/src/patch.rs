@@ -5,7 +5,6 @@
 //! vector is time-major, `index = t·M·M + y·M + x`, the layout of a [`Dictionary`](crate::dict::Dictionary)
 //! atom.
 
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{Array2, Array3, ArrayView3, ArrayViewMut3};
 
@@ -269,7 +268,7 @@ pub fn extract(
         return Err(Error::shape(
             "patch buffer",
             format!("{} samples (T·M·M)", t * m * m),
-            out.len().to_string(),
+            &[out.len()],
         ));
     }
     for ti in 0..t {
@@ -332,7 +331,7 @@ impl OverlapAccumulator {
             return Err(Error::shape(
                 "patch estimate",
                 format!("{} samples (T·M·M)", t * m * m),
-                patch.len().to_string(),
+                &[patch.len()],
             ));
         }
         for ti in 0..t {
@@ -397,7 +396,7 @@ pub(crate) fn average_in_place(mut sum: ArrayViewMut3<'_, f32>, count: &Array2<u
 /// Checks that `shape` equals `expected`, naming `what` in the error.
 pub(crate) fn check_shape(what: &str, expected: &[usize], shape: &[usize]) -> Result<()> {
     if expected != shape {
-        return Err(Error::shape(what, fmt_shape(expected), fmt_shape(shape)));
+        return Err(Error::shape(what, expected, shape));
     }
     Ok(())
 }

@@ -21,7 +21,7 @@
 //! assert!((flow.dx[[24, 24]] - 0.5).abs() < 0.1 && flow.dy[[24, 24]].abs() < 0.1);
 //! ```
 
-use crate::video::{check_finite, fmt_shape};
+use crate::video::check_finite;
 use crate::{Error, Result};
 use ndarray::{Array2, ArrayView2, Axis, Zip};
 use rayon::prelude::*;
@@ -170,17 +170,13 @@ pub fn lucas_kanade(
 ) -> Result<Flow> {
     params.validate()?;
     if from.shape() != to.shape() {
-        return Err(Error::shape(
-            "flow images",
-            fmt_shape(from.shape()),
-            fmt_shape(to.shape()),
-        ));
+        return Err(Error::shape("flow images", from.shape(), to.shape()));
     }
     if from.is_empty() {
         return Err(Error::shape(
             "flow images",
             "a non-empty (H, W) image",
-            fmt_shape(from.shape()),
+            from.shape(),
         ));
     }
     check_finite("flow image", from)?;

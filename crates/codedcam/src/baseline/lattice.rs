@@ -2,7 +2,6 @@
 //! single-slot mask and interpolating samples that lie on a lattice back to full resolution.
 
 use super::Interpolation;
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{Array2, ArrayView2, ArrayView3, ArrayViewMut2, Axis};
 use rayon::prelude::*;
@@ -27,7 +26,7 @@ impl SlotLayout {
             return Err(Error::shape(
                 "mask",
                 "a non-empty (T, H, W) mask",
-                fmt_shape(mask.shape()),
+                mask.shape(),
             ));
         }
         let mut runs = Array2::<(usize, usize)>::from_elem((h, w), (0, 0));

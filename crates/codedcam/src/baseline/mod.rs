@@ -31,7 +31,7 @@ pub mod p2c2;
 pub mod thin_out;
 pub mod wavelet;
 
-use crate::video::{check_finite, fmt_shape};
+use crate::video::check_finite;
 use crate::{Error, Result};
 use ndarray::{ArrayView2, ArrayView3};
 
@@ -71,11 +71,7 @@ impl std::str::FromStr for Interpolation {
 fn check_coded(coded: ArrayView2<'_, f32>, mask_shape: &[usize]) -> Result<()> {
     let (h, w) = (mask_shape[1], mask_shape[2]);
     if coded.shape() != [h, w] {
-        return Err(Error::shape(
-            "coded image vs mask",
-            fmt_shape(&[h, w]),
-            fmt_shape(coded.shape()),
-        ));
+        return Err(Error::shape("coded image vs mask", &[h, w], coded.shape()));
     }
     check_finite("coded image", coded)
 }
@@ -86,7 +82,7 @@ fn check_mask_u8(mask: &ArrayView3<'_, u8>) -> Result<()> {
         return Err(Error::shape(
             "mask",
             "a non-empty (T, H, W) mask",
-            fmt_shape(mask.shape()),
+            mask.shape(),
         ));
     }
     Ok(())

@@ -31,7 +31,7 @@
 use super::flow::{lucas_kanade, sample_clamped, Flow, FlowParams};
 use super::wavelet::Haar2;
 use crate::sensing::CodedExposure;
-use crate::video::{check_finite, fmt_shape, BinaryMask, Video};
+use crate::video::{check_finite, BinaryMask, Video};
 use crate::{Error, Result};
 use ndarray::{Array2, Array3, ArrayView2, Axis, Zip};
 use rand::{Rng, SeedableRng};
@@ -304,11 +304,7 @@ pub fn reconstruct_with(
     let (h, w) = op.image_dim();
     let t_count = op.frames();
     if coded.shape() != [h, w] {
-        return Err(Error::shape(
-            "coded image vs mask",
-            fmt_shape(&[h, w]),
-            fmt_shape(coded.shape()),
-        ));
+        return Err(Error::shape("coded image vs mask", &[h, w], coded.shape()));
     }
     check_finite("coded image", coded)?;
     if t_count * h * w > u32::MAX as usize {

@@ -15,7 +15,6 @@
 //! assert!(back.iter().zip(img.iter()).all(|(a, b)| (a - b).abs() < 1e-6));
 //! ```
 
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{Array2, ArrayView2, ArrayViewMut2};
 
@@ -95,11 +94,7 @@ impl Haar2 {
 
     fn check(&self, what: &str, shape: &[usize]) -> Result<()> {
         if shape != [self.height, self.width] {
-            return Err(Error::shape(
-                what,
-                fmt_shape(&[self.height, self.width]),
-                fmt_shape(shape),
-            ));
+            return Err(Error::shape(what, &[self.height, self.width], shape));
         }
         Ok(())
     }

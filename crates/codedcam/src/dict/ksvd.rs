@@ -21,7 +21,7 @@ use super::dct::overcomplete_dct3;
 use super::Dictionary;
 use crate::sparse::gemm::{self, axpy, dot};
 use crate::sparse::{BatchOmp, OmpParams, SparseCodes, StopRule};
-use crate::video::{check_finite, fmt_shape};
+use crate::video::check_finite;
 use crate::{Error, Result};
 use ndarray::{Array2, ArrayView2};
 use rand::seq::SliceRandom;
@@ -215,7 +215,7 @@ fn check_data(data: &ArrayView2<'_, f32>, frames: usize, patch: usize) -> Result
         return Err(Error::shape(
             "training data",
             format!("(P, {n}) with P >= 1 for {patch}x{patch}x{frames} patches"),
-            fmt_shape(data.shape()),
+            data.shape(),
         ));
     }
     check_finite("training data", data.view())
@@ -309,15 +309,9 @@ where
             let d = &s.dictionary;
             if d.len() != params.atoms || d.frames() != frames || d.patch() != patch {
                 return Err(Error::shape(
-                    "resumed dictionary",
-                    format!("{} atoms of {patch}x{patch}x{frames}", params.atoms),
-                    format!(
-                        "{} atoms of {}x{}x{}",
-                        d.len(),
-                        d.patch(),
-                        d.patch(),
-                        d.frames()
-                    ),
+                    "resumed dictionary (K, T, M, M)",
+                    &[params.atoms, frames, patch, patch],
+                    &[d.len(), d.frames(), d.patch(), d.patch()],
                 ));
             }
             if s.iteration > params.iterations {
@@ -722,9 +716,9 @@ pub fn merge(dictionaries: &[Dictionary]) -> Result<Dictionary> {
     for (i, d) in dictionaries.iter().enumerate() {
         if d.frames() != t || d.patch() != m {
             return Err(Error::shape(
-                format!("dictionary {i} to merge"),
-                format!("{m}x{m}x{t} atoms like dictionary 0"),
-                format!("{}x{}x{}", d.patch(), d.patch(), d.frames()),
+                format!("atoms (T, M, M) of dictionary {i} to merge, as dictionary 0's"),
+                &[t, m, m],
+                &[d.frames(), d.patch(), d.patch()],
             ));
         }
         atoms

@@ -163,7 +163,7 @@ where
         return Err(Error::shape(
             "training patches",
             format!("(P, {n}) for T = {}, M = {}", spec.frames, spec.patch),
-            crate::video::fmt_shape(data.shape()),
+            data.shape(),
         ));
     }
     let params = spec.ksvd_params()?;

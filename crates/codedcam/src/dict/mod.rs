@@ -24,7 +24,7 @@ pub mod learn;
 pub mod random;
 pub mod training;
 
-use crate::video::{check_finite, fmt_shape};
+use crate::video::check_finite;
 use crate::{Error, Result};
 use ndarray::{Array2, Array4, ArrayView1, ArrayView2};
 
@@ -67,7 +67,7 @@ impl Dictionary {
             return Err(Error::shape(
                 "dictionary atoms",
                 format!("(K, {n}) for T = {frames}, M = {patch}"),
-                fmt_shape(atoms.shape()),
+                atoms.shape(),
             ));
         }
         if atoms.nrows() == 0 {
@@ -125,13 +125,13 @@ impl Dictionary {
             return Err(Error::shape(
                 "dictionary",
                 "(K, T, M, M) with square M x M atoms",
-                fmt_shape(a.shape()),
+                a.shape(),
             ));
         }
         let a = a.as_standard_layout().into_owned();
         let atoms = a
             .into_shape_with_order((k, t * m1 * m2))
-            .map_err(|e| Error::shape("dictionary", "(K, T, M, M)", e.to_string()))?;
+            .map_err(|_| Error::shape("dictionary", "(K, T, M, M)", &[k, t, m1, m2]))?;
         Self::new(atoms, t, m1)
     }
 

@@ -10,7 +10,7 @@
 //! Sampling is sequential from one `ChaCha8Rng::seed_from_u64(seed)` stream, so it is deterministic for a seed and
 //! does not depend on the number of threads.
 
-use crate::video::{check_finite, fmt_shape};
+use crate::video::check_finite;
 use crate::{Error, Result};
 use ndarray::{Array2, ArrayView3};
 use rand::{Rng, SeedableRng};
@@ -274,7 +274,7 @@ pub fn draws(shapes: &[(usize, usize, usize)], params: &PatchSampling) -> Result
             return Err(Error::shape(
                 format!("training video {i}"),
                 format!("at least ({t_len}, {m}, {m}) for {m}x{m}x{t_len} patches"),
-                fmt_shape(&[vt, vh, vw]),
+                &[vt, vh, vw],
             ));
         }
         total += ((vt - t_len + 1) * (vh - m + 1) * (vw - m + 1)) as u64;

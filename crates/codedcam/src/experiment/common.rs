@@ -97,14 +97,14 @@ pub fn first_frames(scene: &StudyScene, frames: usize, patch: usize) -> Result<V
                 scene.name
             ),
             format!("at least {frames} frames"),
-            format!("{t} frames"),
+            &[t, h, w],
         ));
     }
     if h < patch || w < patch {
         return Err(Error::shape(
             format!("scene '{}'", scene.name),
             format!("at least {patch} x {patch} pixels (one patch)"),
-            format!("{h} x {w}"),
+            &[h, w],
         ));
     }
     crate::video::check_finite("video", scene.video.view())?;
@@ -681,7 +681,7 @@ pub fn montage(
         return Err(Error::shape(
             "montage tile",
             format!("{h} x {w}"),
-            format!("{} x {}", t.nrows(), t.ncols()),
+            &[t.nrows(), t.ncols()],
         ));
     }
     let mut out = Array2::from_elem(

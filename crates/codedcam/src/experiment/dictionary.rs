@@ -249,18 +249,9 @@ pub fn run_cell(
 ) -> Result<(DictionaryRow, Video)> {
     if (dict.frames(), dict.patch(), dict.len()) != (config.frames, config.patch, cell.atoms) {
         return Err(Error::shape(
-            "dictionary of the cell",
-            format!(
-                "{} atoms of {}x{}x{}",
-                cell.atoms, config.patch, config.patch, config.frames
-            ),
-            format!(
-                "{} atoms of {}x{}x{}",
-                dict.len(),
-                dict.patch(),
-                dict.patch(),
-                dict.frames()
-            ),
+            "dictionary of the cell (K, T, M, M)",
+            &[cell.atoms, config.frames, config.patch, config.patch],
+            &[dict.len(), dict.frames(), dict.patch(), dict.patch()],
         ));
     }
     let truth = first_frames(scene, config.frames, config.patch)?;

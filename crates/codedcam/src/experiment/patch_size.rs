@@ -208,9 +208,9 @@ pub fn run_cell(
 ) -> Result<(PatchSizeRow, Video)> {
     if (dict.frames(), dict.patch()) != (config.frames, cell.patch) {
         return Err(Error::shape(
-            "dictionary of the cell",
-            format!("{0}x{0}x{1} atoms", cell.patch, config.frames),
-            format!("{0}x{0}x{1} atoms", dict.patch(), dict.frames()),
+            "dictionary atoms of the cell (T, M, M)",
+            &[config.frames, cell.patch, cell.patch],
+            &[dict.frames(), dict.patch(), dict.patch()],
         ));
     }
     let truth = first_frames(scene, config.frames, config.largest())?;

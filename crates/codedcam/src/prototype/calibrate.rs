@@ -38,7 +38,6 @@
 //! ```
 
 use super::homography::{fit_homography, warp_area, Homography, HomographyFit};
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{Array2, Array3, ArrayView2, ArrayView3, Axis, Zip};
 
@@ -94,7 +93,7 @@ pub fn average_captures(frames: ArrayView3<'_, f32>) -> Result<Array2<f32>> {
         return Err(Error::shape(
             "repeated captures",
             "a non-empty (N, H, W) stack",
-            fmt_shape(frames.shape()),
+            frames.shape(),
         ));
     }
     crate::video::check_finite("repeated captures", frames)?;
@@ -161,8 +160,8 @@ fn same_dim(what: &str, a: (usize, usize), b: (usize, usize)) -> Result<()> {
     if a != b {
         return Err(Error::shape(
             format!("{what} (all calibration captures must come from the same sensor region at the same resolution)"),
-            fmt_shape(&[a.0, a.1]),
-            fmt_shape(&[b.0, b.1]),
+            &[a.0, a.1],
+            &[b.0, b.1],
         ));
     }
     Ok(())
@@ -190,7 +189,7 @@ impl Photometric {
             return Err(Error::shape(
                 "dark frame",
                 "a non-empty image",
-                fmt_shape(dark.shape()),
+                dark.shape(),
             ));
         }
         crate::video::check_finite("dark frame", dark)?;
@@ -387,11 +386,7 @@ pub struct RadialBin {
 pub fn vignetting_map(flat: ArrayView2<'_, f32>, bins: usize) -> Result<VignettingReport> {
     let (h, w) = flat.dim();
     if h < 2 || w < 2 {
-        return Err(Error::shape(
-            "flat field",
-            "at least 2 x 2 pixels",
-            fmt_shape(&[h, w]),
-        ));
+        return Err(Error::shape("flat field", "at least 2 x 2 pixels", &[h, w]));
     }
     if bins == 0 {
         return Err(Error::param("bins", "must be at least 1"));
@@ -814,7 +809,7 @@ pub fn effective_mask(
         return Err(Error::shape(
             "pattern captures",
             "at least one sub-frame",
-            fmt_shape(patterns.shape()),
+            patterns.shape(),
         ));
     }
     same_dim("pattern captures vs flat field", photometric.dim(), (h, w))?;

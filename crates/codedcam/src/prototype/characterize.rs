@@ -7,7 +7,6 @@
 //! assert!((fov.horizontal_deg - 30.75).abs() < 0.01 && (fov.vertical_deg - 23.31).abs() < 0.01);
 //! ```
 
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{s, Array2, Array3, ArrayView2};
 
@@ -91,16 +90,16 @@ pub fn light_efficiency(
     if with.dim() != without.dim() || with.is_empty() {
         return Err(Error::shape(
             "flat field without the modulator vs with it (capture both at the same resolution)",
-            fmt_shape(with.shape()),
-            fmt_shape(without.shape()),
+            with.shape(),
+            without.shape(),
         ));
     }
     if let Some(d) = dark {
         if d.dim() != with.dim() {
             return Err(Error::shape(
                 "dark frame vs flat fields",
-                fmt_shape(with.shape()),
-                fmt_shape(d.shape()),
+                with.shape(),
+                d.shape(),
             ));
         }
     }
@@ -310,7 +309,7 @@ pub fn slanted_edge_mtf(
         return Err(Error::shape(
             "edge region",
             "at least 16 x 16 pixels",
-            fmt_shape(&[h, w]),
+            &[h, w],
         ));
     }
     crate::video::check_finite("edge image", roi)?;

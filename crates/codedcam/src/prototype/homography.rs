@@ -231,7 +231,7 @@ pub fn fit_homography(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<HomographyFi
         return Err(Error::shape(
             "homography point pairs",
             format!("{} destination points", src.len()),
-            format!("{}", dst.len()),
+            &[dst.len()],
         ));
     }
     let n = src.len();
@@ -600,7 +600,7 @@ fn check_warp_dims(src: (usize, usize), out: (usize, usize)) -> Result<()> {
         return Err(Error::shape(
             "warp source",
             "a non-empty image",
-            crate::video::fmt_shape(&[src.0, src.1]),
+            &[src.0, src.1],
         ));
     }
     if out.0.saturating_mul(out.1) > 1 << 31 {

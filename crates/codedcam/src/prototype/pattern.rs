@@ -18,7 +18,7 @@
 //! assert_eq!(unpack_bitplanes(planes.view(), 18).unwrap(), frames);
 //! ```
 
-use crate::video::{fmt_shape, BinaryMask};
+use crate::video::BinaryMask;
 use crate::{Error, Result};
 use ndarray::{s, Array3, Array4, ArrayView3, ArrayView4};
 
@@ -171,7 +171,7 @@ pub fn modulator_frames(mask: &BinaryMask, placement: &Placement) -> Result<Arra
         return Err(Error::shape(
             "mask",
             "a non-empty (T, H, W) array",
-            fmt_shape(mask.shape()),
+            mask.shape(),
         ));
     }
     if let Some((idx, v)) = mask.indexed_iter().find(|(_, &v)| v > 1) {
@@ -216,11 +216,7 @@ pub fn extract_mask(
     let (_, fh, fw) = frames.dim();
     let (mh, mw) = placement.resolve(height, width)?;
     if (fh, fw) != (mh, mw) {
-        return Err(Error::shape(
-            "modulator frames",
-            format!("{mw}x{mh} (width x height)"),
-            format!("{fw}x{fh}"),
-        ));
+        return Err(Error::shape("modulator frames", &[mh, mw], &[fh, fw]));
     }
     let (ox, oy) = placement.offset;
     let inv = placement.invert;
@@ -246,11 +242,7 @@ pub fn extract_mask(
 pub fn pack_bitplanes(frames: ArrayView3<'_, u8>) -> Result<Array4<u8>> {
     let (t, h, w) = frames.dim();
     if t == 0 {
-        return Err(Error::shape(
-            "frames",
-            "at least one frame",
-            fmt_shape(frames.shape()),
-        ));
+        return Err(Error::shape("frames", "at least one frame", frames.shape()));
     }
     if let Some((idx, v)) = frames.indexed_iter().find(|(_, &v)| v > 1) {
         return Err(Error::param(
@@ -283,7 +275,7 @@ pub fn unpack_bitplanes(images: ArrayView4<'_, u8>, frames: usize) -> Result<Arr
         return Err(Error::shape(
             "bit-plane images",
             "(N, H, W, 3) RGB",
-            fmt_shape(images.shape()),
+            images.shape(),
         ));
     }
     if frames == 0 || frames > 24 * n {
@@ -452,5 +444,72 @@ impl PatternManifest {
             files,
             triggers,
         })
+    }
+
+    /// Checks a manifest read from a file (a `manifest.json` another program wrote, or a hostile one): at least
+    /// one sub-frame; the file list that the format implies (one PNG per sub-frame, or one per 24 sub-frames for
+    /// bit planes) with plain file names (no folder, no `..`), so that reading the patterns cannot leave the
+    /// manifest's folder; a non-empty modulator that holds the mask at its offset.
+    ///
+    /// ```
+    /// use codedcam::prototype::{PatternManifest, ModulatorTiming, Placement, PatternFormat};
+    /// let timing = ModulatorTiming { rate_hz: 1000.0, exposure_ms: 3.0 };
+    /// let mut m = PatternManifest::new(timing, Placement::default(), (3, 4, 5), PatternFormat::Png).unwrap();
+    /// assert!(m.check().is_ok());
+    /// m.files[1] = "../../etc/passwd".into();
+    /// assert!(m.check().unwrap_err().to_string().contains("plain file name"));
+    /// ```
+    pub fn check(&self) -> Result<()> {
+        let t = self.subframes_per_exposure;
+        if t == 0 {
+            return Err(Error::param(
+                "subframes_per_exposure",
+                "the manifest has no sub-frames (expected at least 1)",
+            ));
+        }
+        let files = match self.format {
+            PatternFormat::Png => t,
+            PatternFormat::Bitplanes => t.div_ceil(24),
+        };
+        if self.files.len() != files {
+            return Err(Error::param(
+                "files",
+                format!(
+                    "{t} sub-frames as {:?} need {files} image files, the manifest lists {}",
+                    self.format,
+                    self.files.len()
+                ),
+            ));
+        }
+        for f in &self.files {
+            let plain = !f.is_empty()
+                && f != "."
+                && f != ".."
+                && !f.contains(['/', '\\', '\0'])
+                && !f.contains(':');
+            if !plain {
+                return Err(Error::param(
+                    "files",
+                    format!(
+                        "{f:?} is not a plain file name (the pattern images must lie in the manifest's folder)"
+                    ),
+                ));
+            }
+        }
+        let (w, h) = self.mask_size;
+        let (mw, mh) = self.resolution;
+        if w == 0 || h == 0 || mw == 0 || mh == 0 {
+            return Err(Error::param(
+                "resolution",
+                format!("an empty mask ({w}x{h}) or modulator ({mw}x{mh})"),
+            ));
+        }
+        Placement {
+            resolution: Some(self.resolution),
+            offset: self.offset,
+            invert: self.invert,
+        }
+        .resolve(h, w)
+        .map(|_| ())
     }
 }

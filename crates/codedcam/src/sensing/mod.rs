@@ -158,7 +158,7 @@ impl Mask {
             return Err(crate::Error::shape(
                 "mask",
                 "a non-empty (T, H, W) array",
-                crate::video::fmt_shape(values.shape()),
+                values.shape(),
             ));
         }
         if values.iter().all(|&v| v == 0.0 || v == 1.0) {
@@ -327,8 +327,8 @@ pub fn simulate(
             if (m.dim().1, m.dim().2) != (vh, vw) {
                 return Err(Error::shape(
                     "mask vs video frames",
-                    crate::video::fmt_shape(&[frames, vh, vw]),
-                    crate::video::fmt_shape(&[m.dim().0, m.dim().1, m.dim().2]),
+                    &[frames, vh, vw],
+                    &[m.dim().0, m.dim().1, m.dim().2],
                 ));
             }
             m.clone()

@@ -1,4 +1,4 @@
-use crate::video::{check_finite, fmt_shape, BinaryMask, CodedImage, Video};
+use crate::video::{check_finite, BinaryMask, CodedImage, Video};
 use crate::{Error, Result};
 use ndarray::{Array2, Array3, ArrayView2, ArrayView3, ArrayViewMut2, ArrayViewMut3, Axis, Zip};
 
@@ -42,7 +42,7 @@ impl CodedExposure {
             return Err(Error::shape(
                 "mask",
                 "a non-empty (T, H, W) array",
-                fmt_shape(mask.shape()),
+                mask.shape(),
             ));
         }
         check_finite("mask", mask.view())?;
@@ -112,8 +112,8 @@ impl CodedExposure {
         if video.shape() != self.mask.shape() {
             return Err(Error::shape(
                 "video vs mask",
-                fmt_shape(self.mask.shape()),
-                fmt_shape(video.shape()),
+                self.mask.shape(),
+                video.shape(),
             ));
         }
         Ok(())
@@ -122,7 +122,7 @@ impl CodedExposure {
     fn check_image(&self, what: &str, shape: &[usize]) -> Result<()> {
         let (h, w) = self.image_dim();
         if shape != [h, w] {
-            return Err(Error::shape(what, fmt_shape(&[h, w]), fmt_shape(shape)));
+            return Err(Error::shape(what, &[h, w], shape));
         }
         Ok(())
     }
@@ -194,11 +194,7 @@ impl CodedExposure {
     ) -> Result<()> {
         self.check_image("coded image", coded.shape())?;
         if out.shape() != self.mask.shape() {
-            return Err(Error::shape(
-                "output video",
-                fmt_shape(self.mask.shape()),
-                fmt_shape(out.shape()),
-            ));
+            return Err(Error::shape("output video", self.mask.shape(), out.shape()));
         }
         for (mut o, s) in out.outer_iter_mut().zip(self.mask.outer_iter()) {
             Zip::from(&mut o)

@@ -13,7 +13,7 @@
 
 use crate::sensing::CodedExposure;
 use crate::solve::tv::{denoise_chambolle, denoise_clipping, TvScratch};
-use crate::video::{check_finite, fmt_shape, Video};
+use crate::video::{check_finite, Video};
 use crate::{Error, Result};
 use ndarray::{Array2, Array3, ArrayView2, ArrayViewMut3, Axis, Zip};
 use rayon::prelude::*;
@@ -250,15 +250,15 @@ pub fn reconstruct_into(
     if coded.dim() != (h, w) {
         return Err(Error::shape(
             "coded image vs mask (H, W)",
-            fmt_shape(&[h, w]),
-            fmt_shape(coded.shape()),
+            &[h, w],
+            coded.shape(),
         ));
     }
     if out.shape() != op.mask().shape() {
         return Err(Error::shape(
             "output video vs mask",
-            fmt_shape(op.mask().shape()),
-            fmt_shape(out.shape()),
+            op.mask().shape(),
+            out.shape(),
         ));
     }
     check_finite("coded image", coded)?;

@@ -14,7 +14,7 @@
 
 use super::prior::Denoiser;
 use crate::sensing::CodedExposure;
-use crate::video::{check_finite, fmt_shape, Video};
+use crate::video::{check_finite, Video};
 use crate::{Error, Result};
 use ndarray::{Array2, Array3, ArrayView2, ArrayView3, Axis, Zip};
 use std::ops::ControlFlow;
@@ -233,8 +233,8 @@ pub fn reconstruct(
     if coded.dim() != (h, w) {
         return Err(Error::shape(
             "coded image vs mask (H, W)",
-            fmt_shape(&[h, w]),
-            fmt_shape(coded.shape()),
+            &[h, w],
+            coded.shape(),
         ));
     }
     check_finite("coded image", coded)?;
@@ -242,11 +242,7 @@ pub fn reconstruct(
     let mut theta = match warm {
         Some(w0) => {
             if w0.shape() != mask.shape() {
-                return Err(Error::shape(
-                    "warm start vs mask",
-                    fmt_shape(mask.shape()),
-                    fmt_shape(w0.shape()),
-                ));
+                return Err(Error::shape("warm start vs mask", mask.shape(), w0.shape()));
             }
             check_finite("warm start", w0)?;
             w0.to_owned()

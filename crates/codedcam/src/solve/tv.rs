@@ -140,8 +140,8 @@ fn check(f: &ArrayView2<'_, f32>, out: &ArrayViewMut2<'_, f32>, weight: f32) -> 
     if f.dim() != out.dim() {
         return Err(Error::shape(
             "TV output frame",
-            format!("{:?}", f.dim()),
-            format!("{:?}", out.dim()),
+            &[f.dim().0, f.dim().1],
+            &[out.dim().0, out.dim().1],
         ));
     }
     if !(weight.is_finite() && weight >= 0.0) {

@@ -28,7 +28,7 @@
 
 pub(crate) mod gemm;
 
-use crate::video::{check_finite, fmt_shape};
+use crate::video::check_finite;
 use crate::{Error, Result};
 use ndarray::{Array2, ArrayView1, ArrayView2};
 use rayon::prelude::*;
@@ -439,7 +439,7 @@ impl SparseCodes {
             return Err(Error::shape(
                 "atoms for reconstruction",
                 format!("({}, n)", self.n_atoms),
-                fmt_shape(atoms.shape()),
+                atoms.shape(),
             ));
         }
         let n = atoms.ncols();
@@ -481,7 +481,7 @@ impl SparseCodes {
                 return Err(Error::shape(
                     format!("code {i}"),
                     format!("{} coefficients", idx.len()),
-                    format!("{}", val.len()),
+                    &[val.len()],
                 ));
             }
             for (&k, &v) in idx.iter().zip(val) {
@@ -527,11 +527,7 @@ pub fn omp_cholesky(
     let (k_atoms, n) = atoms.dim();
     let p = params.validate(k_atoms, n)?;
     if x.len() != n {
-        return Err(Error::shape(
-            "signal",
-            format!("({n})"),
-            fmt_shape(x.shape()),
-        ));
+        return Err(Error::shape("signal", format!("({n})"), x.shape()));
     }
     check_atoms(&atoms)?;
     check_finite("signal", x.view())?;
@@ -775,11 +771,7 @@ impl BatchOmp {
     /// ```
     pub fn code_one(&self, x: ArrayView1<'_, f32>) -> Result<SparseCode> {
         if x.len() != self.n {
-            return Err(Error::shape(
-                "signal",
-                format!("({})", self.n),
-                fmt_shape(x.shape()),
-            ));
+            return Err(Error::shape("signal", format!("({})", self.n), x.shape()));
         }
         check_finite("signal", x.view())?;
         let x: Vec<f32> = x.iter().copied().collect();
@@ -832,7 +824,7 @@ impl BatchOmp {
             return Err(Error::shape(
                 "signals",
                 format!("(P, {})", self.n),
-                fmt_shape(signals.shape()),
+                signals.shape(),
             ));
         }
         check_finite("signals", signals.view())?;

@@ -50,7 +50,7 @@
 use crate::cpu::Kernel;
 use crate::dict::Dictionary;
 use crate::patch::{check_shape, PatchGrid};
-use crate::video::{check_finite, fmt_shape, Video};
+use crate::video::{check_finite, Video};
 use crate::{Error, Result};
 use driver::Problem;
 use ndarray::{Array3, ArrayView2, ArrayView3, ArrayViewMut3};
@@ -483,14 +483,14 @@ fn run_atoms(
                 "(K >= 1, {}) for T = {frames}, M = {patch}",
                 frames * patch * patch
             ),
-            fmt_shape(atoms.shape()),
+            atoms.shape(),
         ));
     }
     if t != frames {
         return Err(Error::shape(
             "mask vs dictionary (sub-frames T)",
             format!("a mask of {frames} sub-frames, as the dictionary's atoms"),
-            format!("{t} sub-frames, mask {}", fmt_shape(mask.shape())),
+            mask.shape(),
         ));
     }
     check_shape("coded image vs mask (H, W)", &[h, w], coded.shape())?;

@@ -21,7 +21,6 @@
 //! buffer and the bands are summed in order, so the result is bitwise the same for any number of threads.
 
 use super::Denoiser;
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
@@ -790,7 +789,7 @@ impl Denoiser for LowRankDenoiser {
             return Err(Error::shape(
                 "video for the low-rank prior (H, W)",
                 format!("at least {p} x {p} (the patch size)"),
-                fmt_shape(&[dim.1, dim.2]),
+                &[dim.1, dim.2],
             ));
         }
         if dim.0 * dim.1 * dim.2 > u32::MAX as usize {

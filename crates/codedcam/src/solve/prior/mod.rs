@@ -15,7 +15,6 @@
 pub mod lowrank;
 pub mod tv;
 
-use crate::video::fmt_shape;
 use crate::{Error, Result};
 use ndarray::{ArrayView3, ArrayViewMut3};
 
@@ -63,8 +62,8 @@ pub(crate) fn check_io(
     if noisy.shape() != out.shape() {
         return Err(Error::shape(
             "denoiser output vs input",
-            fmt_shape(noisy.shape()),
-            fmt_shape(out.shape()),
+            noisy.shape(),
+            out.shape(),
         ));
     }
     if !(sigma.is_finite() && sigma >= 0.0) {
