@@ -1126,3 +1126,116 @@ fn the_demo_folder_appears_whole_replaces_only_its_own_and_refuses_a_foreign_one
         0
     );
 }
+
+/// A pattern folder's manifest is checked before any image is read: a file name that leaves the folder, a
+/// file list that does not match the format, and a modulator too large for the memory budget are refused
+/// with exit 2 (found by the `pattern_manifest` fuzz target's review: before, a hostile manifest could make
+/// `pattern import` read any PNG on the machine, and abort allocating a 10^5 x 10^5 modulator).
+#[test]
+fn pattern_import_refuses_hostile_manifests() {
+    let d = tempfile::tempdir().unwrap();
+    let mask = Array3::<u8>::from_shape_fn((3, 4, 6), |(k, y, x)| u8::from((k + y + x) % 3 == 0));
+    codedcam_io::save_npy(d.path().join("mask.npy"), &mask).unwrap();
+    let dir = d.path().join("pat");
+    ok(&codedcam(&[
+        "pattern",
+        "export",
+        p(&d.path().join("mask.npy")),
+        "--rate",
+        "1000",
+        "--exposure",
+        "3",
+        "--format",
+        "png",
+        "-o",
+        p(&dir),
+    ]));
+    let manifest = dir.join("manifest.json");
+    let good: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    let back = d.path().join("back.npy");
+    ok(&codedcam(&["pattern", "import", p(&dir), "-o", p(&back)]));
+    assert_eq!(codedcam_io::load_mask(&back, None).unwrap(), mask);
+    std::fs::remove_file(&back).unwrap();
+    let cases: Vec<(serde_json::Value, &str)> = vec![
+        (
+            {
+                let mut m = good.clone();
+                m["files"][1] = "../outside.png".into();
+                m
+            },
+            "plain file name",
+        ),
+        (
+            {
+                let mut m = good.clone();
+                m["files"].as_array_mut().unwrap().pop();
+                m
+            },
+            "need 3 image files",
+        ),
+        (
+            {
+                let mut m = good.clone();
+                m["subframes_per_exposure"] = 0.into();
+                m
+            },
+            "no sub-frames",
+        ),
+        (
+            {
+                let mut m = good.clone();
+                m["resolution"] = serde_json::json!([100000, 100000]);
+                m
+            },
+            "memory budget",
+        ),
+        (
+            {
+                let mut m = good.clone();
+                m["offset"] = serde_json::json!([5, 0]);
+                m
+            },
+            "does not fit",
+        ),
+    ];
+    for (m, needle) in cases {
+        std::fs::write(&manifest, m.to_string()).unwrap();
+        let o = codedcam(&["pattern", "import", p(&dir), "-o", p(&back)]);
+        assert_error(&o, &[needle, "manifest.json"]);
+        assert!(
+            !back.exists(),
+            "no output after a refused manifest ({needle})"
+        );
+    }
+}
+
+/// Library errors keep their structure through codedcam-io: a dictionary file of the wrong rank is an
+/// `Error::Library` whose source is the library's `Error::Shape` with the shape found, as numbers.
+#[test]
+fn file_errors_keep_the_library_error_as_their_source() {
+    use std::error::Error as _;
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("dict.npy");
+    codedcam_io::save_npy(&f, &ndarray::Array4::<f32>::zeros((5, 2, 3, 4))).unwrap();
+    let e = codedcam_io::inputs::load_dictionary(&f).unwrap_err();
+    assert_eq!(e.kind(), codedcam_io::ErrorKind::Library, "{e}");
+    assert_eq!(e.path(), f.as_path());
+    let src = e
+        .source()
+        .and_then(|s| s.downcast_ref::<codedcam::Error>())
+        .expect("a library source");
+    match src {
+        codedcam::Error::Shape { got, .. } => assert_eq!(got, &[5, 2, 3, 4]),
+        other => panic!("expected a shape error, got {other:?}"),
+    }
+    // The CLI prints the chain with each cause once.
+    let o = codedcam(&["dict", "info", p(&f)]);
+    assert_error(&o, &["not a valid dictionary"]);
+    assert_eq!(
+        stderr(&o).matches("shape mismatch").count(),
+        1,
+        "{}",
+        stderr(&o)
+    );
+}

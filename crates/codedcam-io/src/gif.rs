@@ -99,3 +99,109 @@ pub fn write_gif(path: impl AsRef<Path>, videos: &[ArrayView3<f32>], delay_cs: u
         Ok(())
     })
 }
+
+/// Reads an animated (or still) GIF as a video: `(T, H, W)` `u8` when every pixel of every frame is grey
+/// (R = G = B, as the GIFs [`write_gif`] writes), otherwise `(T, H, W, 3)` RGB. Frames are composited as a
+/// browser shows them: each frame paints its rectangle over the previous picture (transparent pixels keep
+/// what is below), then is disposed of as it asks (kept, cleared to black, or restored to the picture before
+/// it); pixels no frame has painted are black. Only a regular file is read; the screen size and every frame
+/// are checked against the array limits and the memory budget before they are allocated.
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let p = dir.path().join("look.gif");
+/// let v = ndarray::Array3::<f32>::from_shape_fn((3, 4, 5), |(t, y, x)| ((t + y + x) % 2) as f32);
+/// codedcam_io::gif::write_gif(&p, &[v.view()], 10).unwrap();
+/// let back = codedcam_io::gif::read_gif(&p).unwrap();
+/// assert_eq!(back.shape(), &[3, 4, 5]);
+/// assert_eq!(back.to_video(codedcam_io::Scale::TypeMax).unwrap(), v);
+/// ```
+pub fn read_gif(path: impl AsRef<Path>) -> Result<crate::Array> {
+    use crate::error::decoding;
+    use crate::limits;
+    let path = path.as_ref();
+    crate::require_regular(path)?;
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, "cannot open", e))?;
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    // One frame's RGBA buffer may not exceed what the limits allow for one array.
+    options.set_memory_limit(gif::MemoryLimit::Bytes(
+        std::num::NonZeroU64::new(limits::MAX_BYTES).expect("non-zero"),
+    ));
+    let mut dec = options
+        .read_info(std::io::BufReader::new(file))
+        .map_err(|e| decoding(path, format!("not a readable GIF: {e}")))?;
+    let (w, h) = (usize::from(dec.width()), usize::from(dec.height()));
+    if w == 0 || h == 0 {
+        return Err(decoding(path, format!("a GIF of {w}x{h} pixels (empty)")));
+    }
+    // The picture being composited (RGBA), the one saved for "restore to previous", and the frames read.
+    limits::check_shape(path, &[h as u64, w as u64, 4], 1)?;
+    limits::check_memory(
+        path,
+        &format!("compositing a {w}x{h} GIF"),
+        (h * w * 8) as u128,
+    )?;
+    let mut canvas = limits::try_zeroed(path, h * w * 4)?;
+    let mut frames: Vec<u8> = Vec::new();
+    let mut t = 0usize;
+    while let Some(frame) = dec
+        .read_next_frame()
+        .map_err(|e| decoding(path, format!("frame {t}: {e}")))?
+    {
+        let need = (t as u64 + 1) * (h * w * 3) as u64;
+        limits::check_shape(path, &[t as u64 + 1, h as u64, w as u64, 3], 1)?;
+        limits::check_memory(
+            path,
+            &format!("decoding {} frames of {w}x{h} pixels", t + 1),
+            u128::from(need) + (h * w * 8) as u128,
+        )?;
+        frames
+            .try_reserve(h * w * 3)
+            .map_err(|_| crate::error::limits(path, "out of memory decoding its frames"))?;
+        let saved = (frame.dispose == gif::DisposalMethod::Previous).then(|| canvas.clone());
+        let (left, top) = (usize::from(frame.left), usize::from(frame.top));
+        let (fw, fh) = (usize::from(frame.width), usize::from(frame.height));
+        if frame.buffer.len() < fw * fh * 4 {
+            return Err(decoding(path, format!("frame {t}: truncated pixel data")));
+        }
+        // The part of the frame's rectangle that lies on the screen.
+        let (x_end, y_end) = ((left + fw).min(w), (top + fh).min(h));
+        for y in top..y_end {
+            for x in left..x_end {
+                let src = ((y - top) * fw + (x - left)) * 4;
+                let px = &frame.buffer[src..src + 4];
+                if px[3] != 0 {
+                    canvas[(y * w + x) * 4..(y * w + x) * 4 + 4].copy_from_slice(px);
+                }
+            }
+        }
+        frames.extend(canvas.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]));
+        match frame.dispose {
+            gif::DisposalMethod::Background => {
+                for y in top..y_end {
+                    canvas[(y * w + left) * 4..(y * w + x_end) * 4].fill(0);
+                }
+            }
+            gif::DisposalMethod::Previous => {
+                if let Some(s) = saved {
+                    canvas = s;
+                }
+            }
+            _ => {}
+        }
+        t += 1;
+    }
+    if t == 0 {
+        return Err(decoding(path, "a GIF without frames"));
+    }
+    let grey = frames.chunks_exact(3).all(|p| p[0] == p[1] && p[1] == p[2]);
+    let a = if grey {
+        let luma: Vec<u8> = frames.chunks_exact(3).map(|p| p[0]).collect();
+        ndarray::ArrayD::from_shape_vec(vec![t, h, w], luma)
+    } else {
+        ndarray::ArrayD::from_shape_vec(vec![t, h, w, 3], frames)
+    }
+    .map_err(|e| decoding(path, format!("internal: {e}")))?;
+    Ok(crate::Array::U8(a))
+}

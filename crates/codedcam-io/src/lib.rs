@@ -79,6 +79,8 @@ pub enum Format {
     Mat,
     /// A TIFF file: one page or a multi-page stack (`tif`, `tiff`).
     Tiff,
+    /// An animated (or still) GIF, read as a video (see [`gif::read_gif`]).
+    Gif,
     /// A video file read through FFmpeg (`mp4 avi mov mkv webm m4v mpg mpeg`).
     Video,
 }
@@ -100,6 +102,7 @@ impl Format {
             "mat" => Some(Format::Mat),
             "png" => Some(Format::Png),
             "tif" | "tiff" => Some(Format::Tiff),
+            "gif" => Some(Format::Gif),
             "mp4" | "avi" | "mov" | "mkv" | "webm" | "m4v" | "mpg" | "mpeg" => Some(Format::Video),
             _ => None,
         }
@@ -135,7 +138,7 @@ fn read_any(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, Format
         } else {
             unsupported(
                 path,
-                "unknown file type; expected a folder of PNG frames, .npy, .mat, .png, .tif, or a video \
+                "unknown file type; expected a folder of PNG frames, .npy, .mat, .png, .tif, .gif, or a video \
                  file (mp4, avi, mov, ...)",
             )
         }
@@ -162,6 +165,7 @@ fn read_any(path: &Path, var: Option<&str>, want: Want) -> Result<(Array, Format
             a
         }
         Format::Tiff => tiff_stack::read_tiff(path)?,
+        Format::Gif => gif::read_gif(path)?,
         Format::Video => read_video_file(path)?,
     };
     Ok((a, format, logical))
@@ -300,7 +304,7 @@ pub fn load_mask(path: impl AsRef<Path>, var: Option<&str>) -> Result<Array3<u8>
     let path = path.as_ref();
     let (a, format, _) = read_any(path, var, Want::Rank(3))?;
     let scale = match format {
-        Format::PngFolder | Format::Png | Format::Video => Scale::TypeMax,
+        Format::PngFolder | Format::Png | Format::Gif | Format::Video => Scale::TypeMax,
         Format::Npy | Format::Mat => Scale::Raw,
         Format::Tiff => match a.to_mask(Scale::Raw) {
             Ok(m) => return Ok(m),

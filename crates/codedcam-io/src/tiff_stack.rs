@@ -105,6 +105,12 @@ pub fn read_tiff(path: impl AsRef<Path>) -> Result<Array> {
             &[page as u64 + 1, h as u64, w as u64],
             bits as u64 / 8,
         )?;
+        // The pages read so far and the stack they are copied into.
+        limits::check_memory(
+            path,
+            &format!("decoding {} pages of {w}x{h} pixels", page + 1),
+            2 * (page as u128 + 1) * h as u128 * w as u128 * (bits as u128 / 8),
+        )?;
         let data = dec.read_image().map_err(|e| tiff_error(path, page, e))?;
         if let DecodingResult::F16(_) = data {
             return Err(unsupported(
@@ -131,7 +137,14 @@ pub fn read_tiff(path: impl AsRef<Path>) -> Result<Array> {
             for p in pages {
                 match p {
                     DecodingResult::$v(d) => all.extend_from_slice(&d),
-                    _ => unreachable!("pages checked to share one sample type"),
+                    // The same bits per sample, but another sample format (unsigned, signed, float).
+                    _ => {
+                        return Err(decoding(
+                            path,
+                            "its pages hold different sample formats (e.g. unsigned integers and floats); \
+                             every page of a stack must have the same sample type",
+                        ))
+                    }
                 }
             }
             ArrayD::from_shape_vec(IxDyn(&shape), all)

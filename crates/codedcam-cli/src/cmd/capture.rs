@@ -109,7 +109,16 @@ pub fn write_rgb_png(path: &Path, img: ArrayView3<'_, u8>) -> Result<()> {
 }
 
 /// Reads an 8-bit RGB PNG as `(H, W, 3)`, exactly (no colour conversion).
+/// Only a regular file is read, and its size (from the header) is checked against the array limits and the
+/// memory budget before the pixels are allocated.
 pub fn read_rgb_png(path: &Path) -> Result<Array3<u8>> {
+    let meta = std::fs::metadata(path).with_context(|| format!("opening {}", path.display()))?;
+    if !meta.is_file() {
+        bail!(
+            "{}: not a regular file (a folder, a device, a pipe or a socket); bit-plane images must be PNG files",
+            path.display()
+        );
+    }
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut dec = png::Decoder::new(std::io::BufReader::new(file));
     dec.set_transformations(png::Transformations::IDENTITY);
@@ -126,7 +135,14 @@ pub fn read_rgb_png(path: &Path) -> Result<Array3<u8>> {
         );
     }
     let (w, h) = (info.width as usize, info.height as usize);
-    let mut buf = vec![0u8; reader.output_buffer_size().context("PNG too large")?];
+    codedcam_io::limits::check_shape(path, &[h as u64, w as u64, 3], 1)?;
+    codedcam_io::limits::check_memory(
+        path,
+        &format!("decoding a {w}x{h} RGB PNG"),
+        (h as u128) * (w as u128) * 3,
+    )?;
+    let size = reader.output_buffer_size().context("PNG too large")?;
+    let mut buf = codedcam_io::limits::try_zeroed(path, size)?;
     let frame = reader
         .next_frame(&mut buf)
         .with_context(|| format!("decoding {}", path.display()))?;

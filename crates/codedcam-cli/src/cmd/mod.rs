@@ -2,18 +2,18 @@
 
 mod bench;
 mod calibrate;
-mod capture;
+pub(crate) mod capture;
 mod characterize;
 mod demo;
 mod dict;
 mod eval;
 mod mask;
-mod pattern;
-mod reconstruct;
+pub(crate) mod pattern;
+pub(crate) mod reconstruct;
 mod scene;
 mod simulate;
-mod study;
-mod train;
+pub(crate) mod study;
+pub(crate) mod train;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};

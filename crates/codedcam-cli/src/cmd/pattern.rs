@@ -136,7 +136,11 @@ fn export(a: &ExportArgs) -> Result<()> {
     out.commit()
 }
 
-fn write_patterns(dir: &Path, frames: &Array3<u8>, manifest: &PatternManifest) -> Result<()> {
+pub(crate) fn write_patterns(
+    dir: &Path,
+    frames: &Array3<u8>,
+    manifest: &PatternManifest,
+) -> Result<()> {
     match manifest.format {
         PatternFormat::Png => {
             for (f, name) in frames.outer_iter().zip(&manifest.files) {
@@ -159,18 +163,42 @@ fn write_patterns(dir: &Path, frames: &Array3<u8>, manifest: &PatternManifest) -
 
 fn import(a: &ImportArgs) -> Result<()> {
     let out = super::Output::file(&a.output, "-o")?;
-    let mpath = a.dir.join("manifest.json");
+    let mask = read_patterns(&a.dir)?;
+    codedcam_io::save_npy(&out.path, &mask)
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    out.commit()
+}
+
+/// Reads a pattern folder that `pattern export` (or another program) wrote: its `manifest.json`, checked
+/// (see [`PatternManifest::check`]) and its working set budgeted before any image is read, then the images,
+/// each of the size the manifest says; returns the mask `(T, H, W)` cut out of the modulator frames.
+pub(crate) fn read_patterns(dir: &Path) -> Result<Array3<u8>> {
+    let mpath = dir.join("manifest.json");
     let text =
         std::fs::read_to_string(&mpath).with_context(|| format!("reading {}", mpath.display()))?;
     let m: PatternManifest =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", mpath.display()))?;
+    m.check()
+        .with_context(|| format!("{}: not a valid pattern manifest", mpath.display()))?;
     let (mw, mh) = m.resolution;
     let t = m.subframes_per_exposure;
+    // The modulator frames (u8), the decoded images (RGB u8 for bit planes) and the mask cut out of them.
+    let images = match m.format {
+        PatternFormat::Png => 0,
+        PatternFormat::Bitplanes => m.files.len(),
+    };
+    crate::budget::check(
+        &format!(
+            "the {t} sub-frames of {mw}x{mh} pixels that {} describes",
+            mpath.display()
+        ),
+        crate::budget::bytes(&[t, mh, mw], 2) + crate::budget::bytes(&[images, mh, mw], 3),
+    )?;
     let frames: Array3<u8> = match m.format {
         PatternFormat::Png => {
             let mut out = Array3::<u8>::zeros((t, mh, mw));
-            for (k, name) in m.files.iter().enumerate().take(t) {
-                let p = a.dir.join(name);
+            for (k, name) in m.files.iter().enumerate() {
+                let p = dir.join(name);
                 let img = codedcam_io::png_frames::read_png(&p)
                     .with_context(|| format!("reading {}", p.display()))?;
                 let codedcam_io::Array::U8(img) = img else {
@@ -191,11 +219,11 @@ fn import(a: &ImportArgs) -> Result<()> {
         PatternFormat::Bitplanes => {
             let mut images = Array4::<u8>::zeros((m.files.len(), mh, mw, 3));
             for (k, name) in m.files.iter().enumerate() {
-                let img = read_rgb_png(&a.dir.join(name))?;
+                let img = read_rgb_png(&dir.join(name))?;
                 if img.dim() != (mh, mw, 3) {
                     bail!(
                         "{}: expected {mw}x{mh} RGB pixels as the manifest says",
-                        a.dir.join(name).display()
+                        dir.join(name).display()
                     );
                 }
                 images.index_axis_mut(Axis(0), k).assign(&img);
@@ -208,10 +236,12 @@ fn import(a: &ImportArgs) -> Result<()> {
         offset: m.offset,
         invert: m.invert,
     };
-    let mask = extract_mask(frames.view(), &placement, m.mask_size.1, m.mask_size.0)?;
-    codedcam_io::save_npy(&out.path, &mask)
-        .with_context(|| format!("writing {}", a.output.display()))?;
-    out.commit()
+    Ok(extract_mask(
+        frames.view(),
+        &placement,
+        m.mask_size.1,
+        m.mask_size.0,
+    )?)
 }
 
 fn grid(a: &GridArgs) -> Result<()> {

@@ -189,8 +189,18 @@ fn load_raw_coded(
     dir: &std::path::Path,
     frames: usize,
 ) -> Result<ndarray::Array2<f32>> {
-    use codedcam::prototype::{Photometric, PhotometricParams};
     let raw = super::capture::load_frame(&a.coded, a.bits, "CODED")?;
+    normalize_raw(raw, dir, frames)
+}
+
+/// Normalises a raw capture by the dark and flat frames (`dark.npy`, `flat.npy`) of the calibration folder
+/// `dir`, giving sum-of-`frames`-sub-frames units.
+pub(crate) fn normalize_raw(
+    raw: ndarray::Array2<f32>,
+    dir: &std::path::Path,
+    frames: usize,
+) -> Result<ndarray::Array2<f32>> {
+    use codedcam::prototype::{Photometric, PhotometricParams};
     let load = |name: &str| -> Result<ndarray::Array2<f32>> {
         let p = dir.join(name);
         codedcam_io::load_coded(&p, None, codedcam_io::Scale::Raw)

@@ -172,6 +172,37 @@ impl StudyFile {
     }
 }
 
+/// Reads a study configuration as `--config` does (TOML, the study's section and its checks, without loading
+/// the scenes it names), and checks that the `config.toml` a run would write from it reads back equal, as
+/// resuming needs. The fuzz target of the configuration reader calls it.
+/// The `config.toml` of every study, quick and full, as `study` writes it (seed inputs of the configuration's
+/// fuzz target).
+pub(crate) fn default_configs() -> Result<Vec<(String, String)>> {
+    let mut out = vec![];
+    for name in STUDIES {
+        for quick in [true, false] {
+            let f = StudyFile::default_for(name, quick)?;
+            let tag = format!("{name}{}", if quick { "-quick" } else { "" });
+            out.push((tag, toml::to_string(&f)?));
+        }
+    }
+    Ok(out)
+}
+
+pub(crate) fn check_config(text: &str) -> Result<()> {
+    let f: StudyFile = toml::from_str(text).context("not a valid study configuration")?;
+    let section = f.section()?;
+    section.validate()?;
+    let written = toml::to_string(&f).context("writing config.toml")?;
+    let back: StudyFile = toml::from_str(&written)
+        .with_context(|| format!("config.toml as written does not read back:\n{written}"))?;
+    anyhow::ensure!(
+        back == f,
+        "config.toml as written reads back different:\n{written}"
+    );
+    Ok(())
+}
+
 fn unknown(name: &str) -> Result<()> {
     bail!(
         "unknown study '{name}'; expected one of {}",

@@ -281,3 +281,43 @@ pub fn run(a: TrainArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// The flags whose checkpoints the fuzz target of `--resume` reads (see [`crate::fuzz::checkpoint`]).
+pub(crate) const FUZZ_FLAGS: [&str; 9] = [
+    "scene:mix",
+    "--patch",
+    "4",
+    "--frames",
+    "4",
+    "--atoms",
+    "16",
+    "-o",
+    "dict.npy",
+];
+
+/// The [`TrainArgs`] of `train` with [`FUZZ_FLAGS`].
+fn fuzz_args() -> Result<TrainArgs> {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        train: TrainArgs,
+    }
+    Ok(Flags::try_parse_from(std::iter::once("train").chain(FUZZ_FLAGS))?.train)
+}
+
+/// `--resume`'s reading of a checkpoint pair (the dictionary `ckpt` and its `.json` record), for the flags of
+/// [`FUZZ_FLAGS`]: what `train --resume` does before it trains. Returns the iteration it would resume at.
+pub(crate) fn resume_checkpoint(ckpt: &Path) -> Result<usize> {
+    load_checkpoint(ckpt, &fuzz_args()?).map(|s| s.iteration)
+}
+
+/// The JSON record that `train` writes beside a checkpoint of these bytes for the flags of [`FUZZ_FLAGS`], at
+/// `iteration` (the fuzz target's seed corpus and its CRC repair).
+pub(crate) fn checkpoint_record(bytes: &[u8], iteration: usize) -> Result<String> {
+    let meta = serde_json::json!({
+        "iteration": iteration, "rms_error": 0.0, "parameters": fingerprint(&fuzz_args()?),
+        "checkpoint_crc32": crc32fast::hash(bytes), "checkpoint_bytes": bytes.len(),
+    });
+    Ok(serde_json::to_string_pretty(&meta)? + "\n")
+}

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Builds the fuzz targets and runs each for SECONDS (default 30), two at a time (the machine's 2 cores), each
+# on a fresh copy of its seed corpus (seeds/TARGET, made by `cargo run -p codedcam-cli --example fuzz_seeds --
+# fuzz/seeds`) and its regressions (regressions/TARGET). Fails, listing the inputs, when any target crashes,
+# aborts, runs out of memory (libFuzzer's -rss_limit_mb=2048; the readers' own budget is 1 GiB) or takes more
+# than 10 s on one input; the inputs are kept in fuzz/artifacts/TARGET/.
+#
+#   fuzz/run.sh [SECONDS] [TARGET...]
+#
+# Needs nightly Rust (`rustup toolchain list`); it builds with cargo-fuzz's flags (coverage instrumentation,
+# no sanitizer: the readers are safe Rust; debug assertions and overflow checks on), without cargo-fuzz
+# itself. With cargo-fuzz installed, `cargo +nightly fuzz run -O -a -s none TARGET` does the same.
+set -euo pipefail
+cd "$(dirname "$0")"
+secs="${1:-30}"
+shift || true
+all=(npy mat png_folder gif tiff study_config checkpoint pattern_manifest calibration)
+targets=("${@:-${all[@]}}")
+[ "${#targets[@]}" -gt 0 ] || targets=("${all[@]}")
+triple="$(rustc +nightly -vV | sed -n 's/^host: //p')"
+RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
+-Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
+-Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cllvm-args=-simplifycfg-branch-fold-threshold=0 \
+-Cllvm-args=-sanitizer-coverage-stack-depth -Ccodegen-units=1 -Cdebug-assertions -Coverflow-checks" \
+  cargo +nightly build -q --release --target "$triple" --bins
+bin="target/$triple/release"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+run_one() {
+  local t="$1"
+  mkdir -p "$work/corpus/$t" "artifacts/$t"
+  cp seeds/"$t"/* "$work/corpus/$t/"
+  [ -d "regressions/$t" ] && cp regressions/"$t"/* "$work/corpus/$t/"
+  if "$bin/$t" "$work/corpus/$t" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=10 \
+    -artifact_prefix="artifacts/$t/" >"$work/$t.log" 2>&1; then
+    echo "fuzz $t: $(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/')"
+  else
+    echo "fuzz $t: FAILED"; grep -E 'panicked|ERROR|SUMMARY|Test unit written' "$work/$t.log" | head -8
+    return 1
+  fi
+}
+failed=0
+for ((i = 0; i < ${#targets[@]}; i += 2)); do
+  pids=()
+  for t in "${targets[@]:i:2}"; do run_one "$t" & pids+=($!); done
+  for p in "${pids[@]}"; do wait "$p" || failed=1; done
+done
+exit "$failed"
