@@ -1,8 +1,9 @@
 //! The paper's studies as data: configurations, the cells of each study, one function that runs a cell on one
 //! scene and returns its row, and pure functions that turn rows into tables, plots and montages.
 //!
-//! Nothing here prints or touches files; the `codedcam study` command writes the rows, resumes interrupted
-//! runs and renders the outputs.
+//! Nothing here prints or touches files. [`runner`] holds the [`runner::Study`] trait the studies implement
+//! and the resumable runner they share; `codedcam_io::study` keeps the rows in a study folder (long-format
+//! `results.csv`, `config.toml`, resume) and renders the outputs, for the `codedcam study` command and Python.
 //!
 //! * [`bump_length`]: the paper's Table 1, PSNR over bump length × read noise with the pixel-bump shutter;
 //! * [`sampling`]: the paper's Fig. 14, the six sampling functions × four dictionaries;
@@ -26,6 +27,7 @@ pub mod methods;
 pub mod noise;
 pub mod patch_size;
 pub mod plot;
+pub mod runner;
 pub mod sampling;
 
 pub use common::{
