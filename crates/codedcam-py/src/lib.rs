@@ -1208,6 +1208,63 @@ fn save_gif(
         .io()
 }
 
+/// Runs one of the paper's studies (`codedcam study`) and returns its rows, one dict per row of
+/// `results.csv` (keys in the CSV's column order). Without `output` the study runs in a temporary folder that
+/// is removed afterwards.
+#[pyfunction]
+#[pyo3(signature = (name, videos=Vec::new(), *, quick=false, config=None, var=None, output=None))]
+fn study(
+    py: Python<'_>,
+    name: &str,
+    videos: Vec<String>,
+    quick: bool,
+    config: Option<PathBuf>,
+    var: Option<String>,
+    output: Option<PathBuf>,
+) -> PyResult<Py<PyAny>> {
+    use codedcam_io::study::{self, Request, Value};
+    let request = Request {
+        name,
+        quick,
+        config: config.as_deref(),
+        videos: &videos,
+        var: var.as_deref(),
+    };
+    let temporary = match output {
+        Some(_) => None,
+        None => Some(tempfile::tempdir().map_err(|e| {
+            PyOSError::new_err(format!("cannot create a temporary study folder: {e}"))
+        })?),
+    };
+    let (dir, label) = match (&output, &temporary) {
+        (Some(o), _) => (o.clone(), "output"),
+        (None, Some(t)) => (t.path().join("study"), "the temporary folder"),
+        (None, None) => unreachable!("one of the two is set"),
+    };
+    let results = py
+        .detach(|| study::request(&request, &dir, label, &|_| {}))
+        .map_err(|e| {
+            if e.is_io() {
+                PyOSError::new_err(e.to_string())
+            } else {
+                PyValueError::new_err(e.to_string())
+            }
+        })?;
+    let rows = PyList::empty(py);
+    for r in &results.rows {
+        let d = PyDict::new(py);
+        for (c, v) in results.columns.iter().zip(r) {
+            match v {
+                Value::Int(i) => d.set_item(c, i)?,
+                Value::Float(f) => d.set_item(c, f)?,
+                Value::Text(t) => d.set_item(c, t)?,
+            }
+        }
+        rows.append(d)?;
+    }
+    Ok(rows.into_any().unbind())
+}
+
 /// The library's defaults of the front ends' parameters (the Python wrappers take their defaults from here).
 #[pyfunction]
 fn defaults(py: Python<'_>) -> PyResult<Py<PyAny>> {
@@ -1271,5 +1328,7 @@ fn _codedcam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(save_png, m)?)?;
     m.add_function(wrap_pyfunction!(save_png_frames, m)?)?;
     m.add_function(wrap_pyfunction!(save_gif, m)?)?;
+    m.add_function(wrap_pyfunction!(study, m)?)?;
+    m.add("STUDIES", codedcam_io::study::STUDIES.to_vec())?;
     Ok(())
 }

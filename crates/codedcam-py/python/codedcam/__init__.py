@@ -76,6 +76,7 @@ __all__ = [
     "evaluate", "psnr", "ssim", "rmse",
     "load_video", "load_mask", "load_coded", "load_array", "load_dictionary",
     "save_npy", "save_dictionary", "save_png", "save_png_frames", "save_gif",
+    "study",
 ]
 
 
@@ -513,3 +514,36 @@ def save_gif(path: PathLike, videos: Sequence[np.ndarray], *, delay_cs: int = 8)
     >>> codedcam.save_gif(os.path.join(tempfile.mkdtemp(), "v.gif"), [v, v])
     """
     _n.save_gif(os.fspath(path), list(videos), delay_cs=delay_cs)
+
+
+STUDIES: List[str] = list(_n.STUDIES)
+"""The studies :func:`study` runs, in the order of the paper's figures they reproduce."""
+
+
+def study(name: str, videos: Sequence[PathLike] = (), *, quick: bool = False, config: Optional[PathLike] = None,
+          var: Optional[str] = None, output: Optional[PathLike] = None) -> List[Dict[str, Any]]:
+    """Runs one of the paper's studies (``codedcam study NAME``) and returns its rows.
+
+    ``name`` is one of :data:`STUDIES`. The options are the CLI's: ``quick`` (the reduced version), ``config``
+    (a configuration file, e.g. a previous run's ``config.toml``), ``videos`` (files or ``scene:NAME[:TxHxW]``
+    specs; they replace the configuration's list, by default built-in scenes), ``var`` (the variable of the
+    videos inside ``.mat`` files) and ``output`` (the study folder, ``-o DIR``: it gets the files the CLI writes
+    there, ``results.csv``, ``results.md``, plots, montages and ``config.toml``; a study folder holding an
+    unfinished run of the same configuration is resumed, a non-empty folder that is not a study folder is
+    refused). Without ``output`` the study runs in a temporary folder that is removed afterwards.
+
+    Returns a list of dicts, one per row of ``results.csv`` in its order, keyed by the CSV's columns in
+    their order (``scene``, the cell's parameters, the metrics, ``seconds``); a column holds ``int`` where
+    every value is a whole number, else ``float``, else ``str``. ``pandas.DataFrame(rows)`` makes a table of
+    it. Bad names, configurations or videos raise ``ValueError``; files that cannot be read or written
+    ``OSError``.
+
+    >>> rows = codedcam.study("bump-length", ["scene:mix:9x32x32"], quick=True)
+    >>> len(rows), list(rows[0])
+    (8, ['scene', 'bump', 'sigma', 'psnr', 'ssim', 'rmse', 'seconds'])
+    >>> rows[0]["scene"], rows[0]["bump"], rows[0]["psnr"] > 20
+    ('scene:mix:9x32x32', 1, True)
+    """
+    return _n.study(name, [os.fspath(v) for v in videos], quick=quick,
+                    config=None if config is None else os.fspath(config), var=var,
+                    output=None if output is None else os.fspath(output))
