@@ -378,6 +378,26 @@ pub fn save_png(path: impl AsRef<Path>, image: ArrayView2<f32>, depth: BitDepth)
     png_frames::write_png(path, image, depth)
 }
 
+/// Writes an 8-bit RGB image `(H, W, 3)` as a colour PNG, exactly, atomically (see
+/// [`png_frames::write_rgb_png`]).
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let p = dir.path().join("plot.png");
+/// let img = ndarray::Array3::<u8>::from_elem((4, 6, 3), 200);
+/// codedcam_io::save_rgb_png(&p, img.view()).unwrap();
+/// assert_eq!(codedcam_io::load_rgb_png(&p).unwrap(), img);
+/// ```
+pub fn save_rgb_png(path: impl AsRef<Path>, image: ArrayView3<u8>) -> Result<()> {
+    png_frames::write_rgb_png(path, image)
+}
+
+/// Reads an 8-bit RGB PNG as `(H, W, 3)`, exactly (see [`png_frames::read_rgb_png`]; the example of
+/// [`save_rgb_png`]).
+pub fn load_rgb_png(path: impl AsRef<Path>) -> Result<ndarray::Array3<u8>> {
+    png_frames::read_rgb_png(path)
+}
+
 /// Writes a video `(T, H, W)` with values in [0, 1] (clipped) as a folder of grey PNG frames
 /// `frame_00000.png`, ... (see [`png_frames::write_frames`] and [`atomic::write_dir`]).
 ///

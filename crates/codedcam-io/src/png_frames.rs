@@ -361,6 +361,91 @@ pub fn write_png(path: impl AsRef<Path>, image: ArrayView2<f32>, depth: BitDepth
     atomic::write_file(path, |w| encode_png(path, w, image, depth))
 }
 
+/// Writes an 8-bit RGB image `(H, W, 3)` as a colour PNG, exactly (no colour conversion), atomically. Any
+/// other number of channels, or an empty image, is an [`Error::Encoding`] naming the file.
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let p = dir.path().join("rgb.png");
+/// let img = ndarray::Array3::from_shape_fn((2, 3, 3), |(y, x, c)| (y * 9 + x * 3 + c) as u8 * 10);
+/// codedcam_io::png_frames::write_rgb_png(&p, img.view()).unwrap();
+/// assert_eq!(codedcam_io::png_frames::read_rgb_png(&p).unwrap(), img);
+/// assert!(codedcam_io::png_frames::write_rgb_png(&p, ndarray::Array3::<u8>::zeros((2, 2, 4)).view()).is_err());
+/// ```
+pub fn write_rgb_png(path: impl AsRef<Path>, image: ArrayView3<u8>) -> Result<()> {
+    let path = path.as_ref();
+    let (h, w, c) = image.dim();
+    if c != 3 {
+        return Err(encoding(
+            path,
+            format!("an RGB image has 3 channels (H, W, 3), this one has {c}"),
+        ));
+    }
+    if h == 0 || w == 0 || h > u32::MAX as usize || w > u32::MAX as usize {
+        return Err(encoding(
+            path,
+            format!("cannot write a {w}x{h} (W x H) PNG image: both sides must be at least 1"),
+        ));
+    }
+    let data: Vec<u8> = image.iter().copied().collect();
+    atomic::write_file(path, |out| {
+        let mut enc = png::Encoder::new(out, w as u32, h as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let fail = |e: png::EncodingError| match e {
+            png::EncodingError::IoError(io) => Error::io(path, "cannot write", io),
+            other => encoding(path, format!("PNG encoder: {other}")),
+        };
+        let mut wr = enc.write_header().map_err(fail)?;
+        wr.write_image_data(&data).map_err(fail)?;
+        wr.finish().map_err(fail)
+    })
+}
+
+/// Reads an 8-bit RGB PNG as `(H, W, 3)`, exactly (no colour conversion); any other colour type or depth is
+/// an [`Error::Parameter`] naming the file (the example of [`write_rgb_png`]).
+pub fn read_rgb_png(path: impl AsRef<Path>) -> Result<ndarray::Array3<u8>> {
+    let path = path.as_ref();
+    crate::require_regular(path)?;
+    let file = File::open(path).map_err(|e| Error::io(path, "cannot open", e))?;
+    let mut dec = png::Decoder::new(BufReader::new(file));
+    dec.set_transformations(png::Transformations::IDENTITY);
+    dec.set_limits(png::Limits {
+        bytes: usize::try_from(limits::MAX_BYTES).unwrap_or(usize::MAX),
+    });
+    let bad = |e: png::DecodingError| match e {
+        png::DecodingError::IoError(io) if io.kind() != std::io::ErrorKind::UnexpectedEof => {
+            Error::io(path, "cannot read", io)
+        }
+        png::DecodingError::LimitsExceeded => {
+            crate::error::limits(path, "PNG image exceeds the size limit")
+        }
+        other => decoding(path, format!("corrupt PNG: {other}")),
+    };
+    let mut reader = dec.read_info().map_err(bad)?;
+    let info = reader.info();
+    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
+        return Err(crate::error::parameter(
+            path,
+            format!(
+                "expected an 8-bit RGB PNG, found {:?} {:?}",
+                info.color_type, info.bit_depth
+            ),
+        ));
+    }
+    let (w, h) = (info.width as usize, info.height as usize);
+    limits::check_shape(path, &[h as u64, w as u64, 3], 1)?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| crate::error::limits(path, "PNG image exceeds the size limit"))?;
+    limits::check_memory(path, &format!("decoding this {w}x{h} PNG"), size as u128)?;
+    let mut buf = limits::try_zeroed(path, size)?;
+    let frame = reader.next_frame(&mut buf).map_err(bad)?;
+    buf.truncate(frame.buffer_size());
+    ndarray::Array3::from_shape_vec((h, w, 3), buf)
+        .map_err(|e| decoding(path, format!("PNG data does not fill {h} x {w} x 3: {e}")))
+}
+
 /// The file name of frame `t` of `frames` frames: `frame_00000.png` (at least five digits).
 ///
 /// ```

@@ -85,53 +85,12 @@ pub fn load_stack(path: &Path, bits: Option<u32>, flag: &str) -> Result<Array3<f
 
 /// Writes an RGB image `(H, W, 3)` as an 8-bit PNG, atomically.
 pub fn write_rgb_png(path: &Path, img: ArrayView3<'_, u8>) -> Result<()> {
-    let (h, w, c) = img.dim();
-    if c != 3 {
-        bail!("internal: an RGB image needs 3 channels");
-    }
-    let data: Vec<u8> = img.iter().copied().collect();
-    codedcam_io::atomic::write_file(path, |out| {
-        let mut enc = png::Encoder::new(out, w as u32, h as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let fail = |e: png::EncodingError| {
-            codedcam_io::Error::new(
-                codedcam_io::ErrorKind::Encoding,
-                path,
-                format!("PNG encoder: {e}"),
-            )
-        };
-        let mut wr = enc.write_header().map_err(fail)?;
-        wr.write_image_data(&data).map_err(fail)?;
-        wr.finish().map_err(fail)
-    })
-    .with_context(|| format!("writing {}", path.display()))
+    codedcam_io::save_rgb_png(path, img).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Reads an 8-bit RGB PNG as `(H, W, 3)`, exactly (no colour conversion).
 pub fn read_rgb_png(path: &Path) -> Result<Array3<u8>> {
-    let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut dec = png::Decoder::new(std::io::BufReader::new(file));
-    dec.set_transformations(png::Transformations::IDENTITY);
-    let mut reader = dec
-        .read_info()
-        .with_context(|| format!("decoding {}", path.display()))?;
-    let info = reader.info();
-    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
-        bail!(
-            "{}: bit-plane images must be 8-bit RGB PNGs, found {:?} {:?}",
-            path.display(),
-            info.color_type,
-            info.bit_depth
-        );
-    }
-    let (w, h) = (info.width as usize, info.height as usize);
-    let mut buf = vec![0u8; reader.output_buffer_size().context("PNG too large")?];
-    let frame = reader
-        .next_frame(&mut buf)
-        .with_context(|| format!("decoding {}", path.display()))?;
-    buf.truncate(frame.buffer_size());
-    Ok(Array3::from_shape_vec((h, w, 3), buf)?)
+    codedcam_io::load_rgb_png(path).with_context(|| format!("reading {}", path.display()))
 }
 
 /// Writes a value as pretty JSON, atomically.
