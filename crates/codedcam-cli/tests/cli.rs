@@ -359,3 +359,109 @@ fn codedcam_kernel_forces_a_kernel_and_a_bad_one_is_an_error() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn simulate_stack_of_a_long_video_is_the_capture_of_each_group_of_t_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    // 2 + 4·9 + 5 frames: from --start 2, four coded images of T = 9 and 5 frames left out.
+    let video = write_video(dir.path(), "long.npy", 43, 20, 22);
+    let sim = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            p(&video),
+            "--shutter",
+            "pixel-bump",
+            "--frames",
+            "9",
+            "--bump",
+            "3",
+            "--seed",
+            "4",
+        ];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", p(out)]);
+        codedcam(&args)
+    };
+    let stack_dir = dir.path().join("stack");
+    let o = sim(&stack_dir, &["--start", "2", "--stack"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("5 frame(s)"), "{}", stderr(&o));
+    let stack = codedcam_io::load_array(stack_dir.join("coded.npy"), None).unwrap();
+    assert_eq!(stack.shape(), &[4, 20, 22]);
+    let truth = codedcam_io::load_video(stack_dir.join("truth.npy"), None).unwrap();
+    assert_eq!(truth.dim(), (36, 20, 22));
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(stack_dir.join("simulate.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        (meta["images"].as_u64(), meta["frames_left_out"].as_u64()),
+        (Some(4), Some(5))
+    );
+    for i in 0..4 {
+        let alone = dir.path().join(format!("alone{i}"));
+        let start = (2 + 9 * i).to_string();
+        let o = sim(&alone, &["--start", &start]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let want = codedcam_io::load_coded(alone.join("coded.npy"), None, codedcam_io::Scale::Raw)
+            .unwrap();
+        let got = codedcam_io::inputs::load_coded_image(stack_dir.join("coded.npy"), None, Some(i))
+            .unwrap();
+        assert_eq!(got, want, "coded image {i}");
+        assert_eq!(
+            std::fs::read(alone.join("mask.npy")).unwrap(),
+            std::fs::read(stack_dir.join("mask.npy")).unwrap(),
+            "one mask for every image"
+        );
+    }
+    // With read noise, the images' noise is independent (a static scene gives different images) and the
+    // first image is still the capture of its frames alone.
+    let still = dir.path().join("still.npy");
+    codedcam_io::save_npy(&still, &Array3::<f32>::from_elem((18, 16, 16), 0.5)).unwrap();
+    let noisy = |out: &Path, stack: bool| {
+        let mut args = vec![
+            "simulate",
+            p(&still),
+            "--shutter",
+            "global",
+            "--frames",
+            "9",
+            "--read-noise",
+            "0.05",
+        ];
+        if stack {
+            args.push("--stack");
+        }
+        args.extend_from_slice(&["-o", p(out)]);
+        let o = codedcam(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    noisy(&dir.path().join("ns"), true);
+    noisy(&dir.path().join("n1"), false);
+    let image = |i| {
+        codedcam_io::inputs::load_coded_image(dir.path().join("ns/coded.npy"), None, Some(i))
+            .unwrap()
+    };
+    let single = codedcam_io::load_coded(
+        dir.path().join("n1/coded.npy"),
+        None,
+        codedcam_io::Scale::Raw,
+    )
+    .unwrap();
+    assert_eq!(image(0), single);
+    assert_ne!(image(0), image(1));
+    // --stack needs T; a video shorter than one group is refused; nothing is written.
+    let refused = dir.path().join("refused");
+    let o = codedcam(&[
+        "simulate",
+        p(&video),
+        "--shutter",
+        "global",
+        "--stack",
+        "-o",
+        p(&refused),
+    ]);
+    assert_error(&o, &["--stack", "--frames"]);
+    let o = sim(&refused, &["--start", "40", "--stack"]);
+    assert_error(&o, &["--stack", "only 43 frames"]);
+    assert!(!refused.exists());
+}

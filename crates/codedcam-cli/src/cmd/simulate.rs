@@ -79,6 +79,13 @@ pub struct SimulateArgs {
     shutter_args: ShutterArgs,
     #[command(flatten)]
     sensor: SensorArgs,
+    /// A long capture: split the frames from --start into consecutive groups of T (--frames, or the mask's
+    /// T) and write one coded image per group, coded.npy (N, H, W), the stack `reconstruct --index` reads;
+    /// truth.npy holds the N·T frames used, coded.png the first image. The last frames that do not fill a
+    /// group (fewer than T) are left out and counted in simulate.json (frames_left_out). Image i's noise is
+    /// seeded with the noise seed plus i
+    #[arg(long)]
+    stack: bool,
     /// Output folder; receives coded.npy (H, W) f32, mask.npy (T, H, W) u8 (f32 for a real-valued mask),
     /// truth.npy (T, H, W) f32, coded.png (scaled by full scale) and simulate.json
     #[arg(short, long, value_name = "DIR")]
@@ -144,6 +151,9 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         },
     };
     let sensor = a.sensor.sensor(a.shutter_args.seed);
+    if a.stack {
+        return run_stack(&a, &video, &source, &sensor, outputs, &paths);
+    }
     let sim = simulate(video.view(), &source, a.frames, a.start, &sensor).with_context(|| {
         format!(
             "simulating {} (--frames {} --start {}; the mask from --mask or --shutter, --bump, --patch, \
@@ -155,6 +165,53 @@ pub fn run(a: SimulateArgs) -> Result<()> {
     })?;
     let frames = sim.truth.dim().0;
     write_outputs(&paths, &sim.capture, &sim.mask, &sim.truth, &a, frames)?;
+    outputs
+        .commit()
+        .with_context(|| format!("putting the outputs in place in -o {}", a.output.display()))
+}
+
+/// `--stack`: the (N, H, W) coded images of a long capture.
+fn run_stack(
+    a: &SimulateArgs,
+    video: &codedcam::video::Video,
+    source: &MaskSource,
+    sensor: &Sensor,
+    outputs: codedcam_io::atomic::Outputs,
+    paths: &[PathBuf],
+) -> Result<()> {
+    let frames = match (a.frames, source) {
+        (Some(t), _) => t,
+        (None, MaskSource::Given(m)) => m.dim().0,
+        (None, MaskSource::Shutter { .. }) => {
+            bail!("--stack needs the sub-frames per coded image: give --frames T (or --mask)")
+        }
+    };
+    let sim = codedcam::sensing::simulate_stack(video.view(), source, frames, a.start, sensor)
+        .with_context(|| {
+            format!(
+                "simulating a long capture of {} (--stack --frames {frames} --start {})",
+                a.video, a.start
+            )
+        })?;
+    let first = codedcam::sensing::Capture {
+        coded: sim.coded.index_axis(ndarray::Axis(0), 0).to_owned(),
+        full_scale: sim.full_scale,
+        saturated: sim.saturated,
+    };
+    write_outputs(paths, &first, &sim.mask, &sim.truth, a, frames)?;
+    // The stack replaces the single image written above (staged; nothing is in place before the commit).
+    let ctx = || format!("writing {}", a.output.join(FILES[0]).display());
+    codedcam_io::save_npy(&paths[0], &sim.coded).with_context(ctx)?;
+    let mut meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&paths[4])?)?;
+    meta["images"] = sim.coded.dim().0.into();
+    meta["frames_left_out"] = sim.left_out.into();
+    super::write_text(&paths[4], &(serde_json::to_string_pretty(&meta)? + "\n"))?;
+    if sim.left_out > 0 {
+        eprintln!(
+            "note: the last {} frame(s) of {} do not fill a coded image of {frames} and were left out",
+            sim.left_out, a.video
+        );
+    }
     outputs
         .commit()
         .with_context(|| format!("putting the outputs in place in -o {}", a.output.display()))

@@ -357,3 +357,95 @@ pub fn simulate(
         capture,
     })
 }
+
+/// A simulated long capture: `N` coded images, each of `T` consecutive frames through the same mask.
+///
+/// ```
+/// use codedcam::sensing::{simulate_stack, MaskSource, Sensor};
+/// let mask = MaskSource::Given(codedcam::sensing::Mask::Binary(ndarray::Array3::ones((3, 4, 4))));
+/// let s = simulate_stack(ndarray::Array3::<f32>::ones((7, 4, 4)).view(), &mask, 3, 0, &Sensor::default()).unwrap();
+/// assert_eq!((s.coded.dim(), s.left_out, s.coded[[1, 0, 0]]), ((2, 4, 4), 1, 3.0));
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct StackSimulation {
+    /// The `N·T` frames of the video that were captured, `(N·T, H, W)`.
+    pub truth: crate::video::Video,
+    /// The mask `(T, H, W)`, the same for every coded image.
+    pub mask: Mask,
+    /// The coded images `(N, H, W)`, in sum-of-sub-frames units; image `i` integrates frames
+    /// `[start + i·T, start + (i+1)·T)`.
+    pub coded: ndarray::Array3<f32>,
+    /// The sensor's full scale (the same for every image: one mask).
+    pub full_scale: f64,
+    /// Pixels the ADC clipped, over all images.
+    pub saturated: usize,
+    /// Frames at the end of the video that do not fill a coded image and were left out (`< T`).
+    pub left_out: usize,
+}
+
+/// Simulates a long capture: the frames of `video` from `start` are split into `N = ⌊(len − start) / T⌋`
+/// consecutive groups of `T = frames` sub-frames, each captured through the same mask (drawn once, as
+/// [`simulate`] draws it, or given) to one coded image; the last `(len − start) mod T` frames, which do not
+/// fill a coded image, are left out (counted in [`StackSimulation::left_out`]), as a camera's last,
+/// unfinished exposure is.
+///
+/// Image `i` is [`simulate`] of `T` frames from `start + i·T` with the sensor's noise seed plus `i` (so the
+/// images' noise is independent): without noise, exactly `simulate` of those frames alone, and image 0 is
+/// always.
+///
+/// ```
+/// use codedcam::sensing::{simulate, simulate_stack, MaskSource, Sensor};
+/// use codedcam::shutter::ShutterKind;
+/// let video = ndarray::Array3::from_shape_fn((20, 8, 8), |(t, y, x)| ((t + y + x) % 7) as f32 / 7.0);
+/// let src = MaskSource::Shutter { kind: ShutterKind::PixelBump, bump: Some(2), patch: Some(4), order: None, seed: 3 };
+/// let s = simulate_stack(video.view(), &src, 6, 1, &Sensor::default()).unwrap();
+/// assert_eq!((s.coded.dim(), s.truth.dim().0, s.left_out), ((3, 8, 8), 18, 1));
+/// let alone = simulate(video.view(), &src, Some(6), 1 + 2 * 6, &Sensor::default()).unwrap();
+/// assert_eq!(s.coded.index_axis(ndarray::Axis(0), 2), alone.capture.coded);
+/// assert!(simulate_stack(video.view(), &src, 21, 0, &Sensor::default()).is_err());
+/// ```
+pub fn simulate_stack(
+    video: ArrayView3<'_, f32>,
+    mask: &MaskSource,
+    frames: usize,
+    start: usize,
+    sensor: &Sensor,
+) -> Result<StackSimulation> {
+    use crate::Error;
+    let (vt, h, w) = video.dim();
+    if frames == 0 {
+        return Err(Error::param("frames", "must be at least 1, got 0"));
+    }
+    // The checks of a single capture (start, frames, mask shape), on the first image.
+    let first = simulate(video, mask, Some(frames), start, sensor)?;
+    let n = (vt - start) / frames;
+    let used = video.slice(ndarray::s![start..start + n * frames, .., ..]);
+    crate::video::check_unit_range("video", used)?;
+    let op = first.mask.operator()?;
+    let mut coded = ndarray::Array3::<f32>::zeros((n, h, w));
+    coded
+        .index_axis_mut(ndarray::Axis(0), 0)
+        .assign(&first.capture.coded);
+    let mut saturated = first.capture.saturated;
+    for i in 1..n {
+        let s = Sensor {
+            noise: NoiseModel {
+                seed: sensor.noise.seed.wrapping_add(i as u64),
+                ..sensor.noise.clone()
+            },
+            bits: sensor.bits,
+        };
+        let from = start + i * frames;
+        let cap = s.capture(&op, video.slice(ndarray::s![from..from + frames, .., ..]))?;
+        coded.index_axis_mut(ndarray::Axis(0), i).assign(&cap.coded);
+        saturated += cap.saturated;
+    }
+    Ok(StackSimulation {
+        truth: used.to_owned(),
+        mask: first.mask,
+        coded,
+        full_scale: first.capture.full_scale,
+        saturated,
+        left_out: vt - start - n * frames,
+    })
+}
