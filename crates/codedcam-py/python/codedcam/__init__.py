@@ -536,7 +536,8 @@ def study(name: str, videos: Sequence[PathLike] = (), *, quick: bool = False, co
     their order (``scene``, the cell's parameters, the metrics, ``seconds``); a column holds ``int`` where
     every value is a whole number, else ``float``, else ``str``. ``pandas.DataFrame(rows)`` makes a table of
     it. Bad names, configurations or videos raise ``ValueError``; files that cannot be read or written
-    ``OSError``.
+    ``OSError``. The GIL is released while the study runs; Ctrl-C takes effect when it returns (a killed run
+    with ``output`` resumes from its folder).
 
     >>> rows = codedcam.study("bump-length", ["scene:mix:9x32x32"], quick=True)
     >>> len(rows), list(rows[0])
