@@ -208,7 +208,8 @@ pub fn tiff(data: &[u8]) -> Result<usize> {
 /// ```
 pub fn study_config(data: &[u8]) -> Result<()> {
     let text = std::str::from_utf8(data).context("not UTF-8")?;
-    crate::cmd::study::check_config(text)
+    codedcam_io::study::StudyConfig::check_text(text)?;
+    Ok(())
 }
 
 /// A training checkpoint pair for `train --resume`: the input is split into the checkpoint (a dictionary
@@ -344,8 +345,12 @@ pub fn seeds() -> Result<Vec<(String, String, Vec<u8>)>> {
     use codedcam::prototype::{ModulatorTiming, PatternFormat, PatternManifest, Placement};
     let mut out = vec![];
     let mut add = |t: &str, n: &str, b: Vec<u8>| out.push((t.to_string(), n.to_string(), b));
-    for (name, text) in crate::cmd::study::default_configs()? {
-        add("study_config", &name, text.into_bytes());
+    for name in codedcam_io::study::STUDIES {
+        for quick in [true, false] {
+            let text = codedcam_io::study::StudyConfig::default_for(name, quick)?.to_toml()?;
+            let tag = format!("{name}{}", if quick { "-quick" } else { "" });
+            add("study_config", &tag, text.into_bytes());
+        }
     }
     add("checkpoint", "whole", seed_checkpoint(3));
     let mut torn = seed_checkpoint(3);
