@@ -30,6 +30,24 @@ pub const GAP: usize = 2;
 /// ```
 pub fn write_gif(path: impl AsRef<Path>, videos: &[ArrayView3<f32>], delay_cs: u16) -> Result<()> {
     let path = path.as_ref();
+    atomic::write_file(path, |w| encode_gif(path, w, videos, delay_cs))
+}
+
+/// Encodes what [`write_gif`] writes into `w` (e.g. a `Vec<u8>` for an inline image); `path` only names the
+/// output in errors.
+///
+/// ```
+/// let v = ndarray::Array3::<f32>::zeros((3, 8, 8));
+/// let mut bytes = Vec::new();
+/// codedcam_io::gif::encode_gif("inline.gif".as_ref(), &mut bytes, &[v.view(), v.view()], 10).unwrap();
+/// assert_eq!(&bytes[..6], b"GIF89a");
+/// ```
+pub fn encode_gif(
+    path: &Path,
+    w: &mut dyn std::io::Write,
+    videos: &[ArrayView3<f32>],
+    delay_cs: u16,
+) -> Result<()> {
     let Some(first) = videos.first() else {
         return Err(encoding(path, "no video to write"));
     };
@@ -60,42 +78,40 @@ pub fn write_gif(path: impl AsRef<Path>, videos: &[ArrayView3<f32>], delay_cs: u
         ));
     }
     let palette: Vec<u8> = (0..=255u8).flat_map(|g| [g, g, g]).collect();
-    atomic::write_file(path, |w| {
-        let fail = |e: gif::EncodingError| match e {
-            gif::EncodingError::Io(io) => Error::io(path, "cannot write", io),
-            other => encoding(path, format!("GIF encoder: {other}")),
-        };
-        let mut enc = gif::Encoder::new(w, width as u16, h as u16, &palette).map_err(fail)?;
-        enc.set_repeat(gif::Repeat::Infinite).map_err(fail)?;
-        let mut buf = vec![255u8; width * h];
-        for k in 0..t {
-            let mut x0 = 0;
-            for v in videos {
-                let f = v.index_axis(ndarray::Axis(0), k);
-                let vw = f.dim().1;
-                for y in 0..h {
-                    let row = &mut buf[y * width + x0..y * width + x0 + vw];
-                    for (x, px) in row.iter_mut().enumerate() {
-                        let val = f[[y, x]];
-                        *px = if val.is_nan() {
-                            0
-                        } else {
-                            (val.clamp(0.0, 1.0) * 255.0).round() as u8
-                        };
-                    }
+    let fail = |e: gif::EncodingError| match e {
+        gif::EncodingError::Io(io) => Error::io(path, "cannot write", io),
+        other => encoding(path, format!("GIF encoder: {other}")),
+    };
+    let mut enc = gif::Encoder::new(w, width as u16, h as u16, &palette).map_err(fail)?;
+    enc.set_repeat(gif::Repeat::Infinite).map_err(fail)?;
+    let mut buf = vec![255u8; width * h];
+    for k in 0..t {
+        let mut x0 = 0;
+        for v in videos {
+            let f = v.index_axis(ndarray::Axis(0), k);
+            let vw = f.dim().1;
+            for y in 0..h {
+                let row = &mut buf[y * width + x0..y * width + x0 + vw];
+                for (x, px) in row.iter_mut().enumerate() {
+                    let val = f[[y, x]];
+                    *px = if val.is_nan() {
+                        0
+                    } else {
+                        (val.clamp(0.0, 1.0) * 255.0).round() as u8
+                    };
                 }
-                x0 += vw + GAP;
             }
-            let frame = gif::Frame {
-                delay: delay_cs,
-                width: width as u16,
-                height: h as u16,
-                buffer: Cow::Borrowed(&buf),
-                ..gif::Frame::default()
-            };
-            enc.write_frame(&frame).map_err(fail)?;
+            x0 += vw + GAP;
         }
-        enc.into_inner().map_err(fail)?;
-        Ok(())
-    })
+        let frame = gif::Frame {
+            delay: delay_cs,
+            width: width as u16,
+            height: h as u16,
+            buffer: Cow::Borrowed(&buf),
+            ..gif::Frame::default()
+        };
+        enc.write_frame(&frame).map_err(fail)?;
+    }
+    enc.into_inner().map_err(fail)?;
+    Ok(())
 }

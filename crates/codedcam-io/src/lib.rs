@@ -49,6 +49,7 @@ pub mod mat;
 mod mat73;
 pub mod npy;
 pub mod png_frames;
+pub mod report;
 pub mod tiff_stack;
 
 pub use array::{limits, Array, DType, Element, Scale};

@@ -38,6 +38,9 @@ pub struct DemoArgs {
     /// Skip the reconstructions (simulate only)
     #[arg(long)]
     no_reconstruct: bool,
+    /// Also write report.html: one self-contained page of the run (see `codedcam report`)
+    #[arg(long)]
+    report: bool,
 }
 
 /// The file that marks a folder as the demo's own: such a folder is replaced as a whole by the next demo.
@@ -63,14 +66,46 @@ pub fn run(a: DemoArgs) -> Result<()> {
         &staged.join(MARKER),
         "This folder was written by `codedcam demo`; the next demo with this -o replaces it as a whole.\n",
     )?;
-    run_in(&a, &staged)?;
+    let mut rec = super::report::record("demo");
+    rec.param("scene", a.scene)
+        .param("frames T", a.frames)
+        .param("size", format!("{0} x {0}", a.size))
+        .param("bump L", a.bump)
+        .param("window M", a.patch)
+        .param("seed", a.seed)
+        .param(
+            "read noise",
+            format!(
+                "{} ({})",
+                a.sensor.read_noise,
+                format!("{:?}", a.sensor.read_noise_unit).to_lowercase()
+            ),
+        )
+        .param("photons", opt(a.sensor.photons))
+        .param("ADC bits", opt(a.sensor.bits))
+        .param("OMP sparsity", a.omp.sparsity)
+        .param("OMP tolerance", a.omp.tolerance)
+        .param("OMP stride", a.omp.stride);
+    run_in(&a, &staged, &mut rec)?;
+    let html = a.report.then(|| staged.join(codedcam_io::report::REPORT));
+    let record = staged.join(codedcam_io::report::RECORD);
+    super::report::write(&rec, &record, html.as_deref(), &staged, &[])?;
     outputs
         .commit()
         .with_context(|| format!("putting the demo's folder {} in place", a.output.display()))
 }
 
+/// An optional setting as text (`none` when not given).
+fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
+    v.map_or_else(|| "none".to_string(), |v| v.to_string())
+}
+
 /// Writes the demo into `dir` (the staging folder).
-fn run_in(a: &DemoArgs, dir: &std::path::Path) -> Result<()> {
+fn run_in(
+    a: &DemoArgs,
+    dir: &std::path::Path,
+    rec: &mut codedcam_io::report::RunRecord,
+) -> Result<()> {
     let truth = codedcam::scene::render(a.scene, 0, a.frames, a.size, a.size)
         .context("--frames / --size")?;
     codedcam_io::save_npy(dir.join("truth.npy"), &truth)?;
@@ -123,6 +158,10 @@ fn run_in(a: &DemoArgs, dir: &std::path::Path) -> Result<()> {
             mask_f.view(),
             codedcam_io::BitDepth::Eight,
         )?;
+        rec.file(
+            &format!("Coded image, {kind} shutter"),
+            &format!("{}/coded.png", kind.name()),
+        );
         let light = mask.iter().map(|&v| v as f64).sum::<f64>() / mask.len() as f64;
         let report = check(mask.view(), None, Some(a.patch));
         let holds = [
@@ -144,10 +183,11 @@ fn run_in(a: &DemoArgs, dir: &std::path::Path) -> Result<()> {
         }
     }
     if a.no_reconstruct {
+        rec.video("The scene (truth)", "truth.npy", None, None, None);
         return Ok(());
     }
     let (op, coded) = pixel_bump.expect("pixel-bump is one of the shutters");
-    reconstruct(a, dir, &truth, &op, &coded)
+    reconstruct(a, dir, &truth, &op, &coded, rec)
 }
 
 /// Reconstructs the pixel-bump capture with OMP (built-in dictionary) and GAP-TV and compares both.
@@ -157,6 +197,7 @@ fn reconstruct(
     truth: &codedcam::video::Video,
     op: &CodedExposure,
     coded: &ndarray::Array2<f32>,
+    rec: &mut codedcam_io::report::RunRecord,
 ) -> Result<()> {
     use codedcam::solve::{gap_tv, patch_sparse};
     let dict = codedcam_io::builtin::dictionary(a.frames)
@@ -195,6 +236,23 @@ fn reconstruct(
         m_gap.ssim,
         ginfo.elapsed.as_secs_f64()
     )?;
+    let (t_omp, t_gap) = (info.elapsed.as_secs_f64(), ginfo.elapsed.as_secs_f64());
+    rec.timing("OMP", t_omp).timing("GAP-TV", t_gap);
+    let what = "pixel-bump capture";
+    rec.video(
+        &format!("OMP, {what}"),
+        "omp.npy",
+        Some("truth.npy"),
+        Some(&m_omp),
+        Some(t_omp),
+    );
+    rec.video(
+        &format!("GAP-TV, {what}"),
+        "gap-tv.npy",
+        Some("truth.npy"),
+        Some(&m_gap),
+        Some(t_gap),
+    );
     codedcam_io::save_npy(dir.join("omp.npy"), &omp)?;
     codedcam_io::save_npy(dir.join("gap-tv.npy"), &gap)?;
     codedcam_io::save_gif(

@@ -10,6 +10,7 @@ mod eval;
 mod mask;
 mod pattern;
 mod reconstruct;
+mod report;
 mod scene;
 mod simulate;
 mod study;
@@ -98,6 +99,11 @@ enum Command {
     /// Characterise the optics: field of view, light efficiency, slanted-edge MTF, vignetting.
     #[command(subcommand)]
     Characterize(characterize::CharacterizeCommand),
+    /// Write one self-contained HTML page (images inline, no network) from the run records that demo,
+    /// reconstruct and study leave: command line, parameters, timings, truth | estimate | error animations,
+    /// per-frame PSNR and SSIM plots, study tables and plots.
+    #[command(after_help = crate::cmd::EXIT_CODES)]
+    Report(report::ReportArgs),
 }
 
 /// Runs a parsed command line; returns the exit code for success or a failed check.
@@ -117,6 +123,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Pattern(c) => pattern::run(c).map(|_| ExitCode::SUCCESS),
         Command::Calibrate(a) => calibrate::run(a).map(|_| ExitCode::SUCCESS),
         Command::Characterize(c) => characterize::run(c).map(|_| ExitCode::SUCCESS),
+        Command::Report(a) => report::run(a).map(|_| ExitCode::SUCCESS),
     }
 }
 
