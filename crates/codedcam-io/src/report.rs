@@ -590,6 +590,20 @@ fn image_mime(bytes: &[u8]) -> Option<&'static str> {
     }
 }
 
+/// The width and height of a PNG (its IHDR chunk) or GIF (its logical screen).
+fn image_size(bytes: &[u8]) -> Option<(usize, usize)> {
+    if bytes.len() >= 24 && bytes.starts_with(b"\x89PNG") {
+        let be =
+            |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+        Some((be(16) as usize, be(20) as usize))
+    } else if bytes.len() >= 10 && bytes.starts_with(b"GIF") {
+        let le = |i: usize| u16::from_le_bytes([bytes[i], bytes[i + 1]]);
+        Some((le(6) as usize, le(8) as usize))
+    } else {
+        None
+    }
+}
+
 /// Renders one HTML page from the records (see [`find_records`]), each a section, the files they name read
 /// from the records' folders. Errors name the record or file at fault (unreadable, of the wrong shape, a
 /// path outside the record's folder).
@@ -902,7 +916,7 @@ fn nice_step(range: f64, n: f64) -> f64 {
 /// ```
 pub fn svg_plot(title: &str, ylabel: &str, series: &[(String, Vec<Option<f64>>)]) -> String {
     let (w, h) = (720.0f64, 300.0f64);
-    let (left, right, top, bottom) = (64.0, 170.0, 34.0, 46.0);
+    let (left, right, top, bottom) = (64.0, 200.0, 34.0, 46.0);
     let (pw, ph) = (w - left - right, h - top - bottom);
     let vals: Vec<f64> = series
         .iter()
@@ -1063,9 +1077,17 @@ fn file(
             let bytes = read_limited(&path, MAX_IMAGE)?;
             let mime = image_mime(&bytes)
                 .ok_or_else(|| decoding(&path, "not a PNG or GIF image (its signature)"))?;
+            // Small images (montages of small scenes) are shown enlarged, in whole pixels.
+            let size = match image_size(&bytes) {
+                Some((w, h)) if w > 0 && h > 0 => {
+                    let k = (480 / w.max(h)).clamp(1, 4);
+                    format!(" class=\"video\" width=\"{}\" height=\"{}\"", w * k, h * k)
+                }
+                _ => String::new(),
+            };
             let _ = writeln!(
                 out,
-                "<figure><img src=\"{}\" alt=\"{}\"></figure>",
+                "<figure><img src=\"{}\"{size} alt=\"{}\"></figure>",
                 data_uri(mime, &bytes),
                 escape(&f.title)
             );
@@ -1096,6 +1118,19 @@ fn markdown(out: &mut String, text: &str) {
     let mut skip_link = Vec::new();
     let events = Parser::new_ext(text, Options::ENABLE_TABLES).filter_map(|e| match e {
         Event::Html(s) | Event::InlineHtml(s) => Some(Event::Text(s)),
+        // The file's headings sit below the report's own (h1 page, h2 run, h3 file).
+        Event::Start(Tag::Heading {
+            level,
+            id,
+            classes,
+            attrs,
+        }) => Some(Event::Start(Tag::Heading {
+            level: deeper(level),
+            id,
+            classes,
+            attrs,
+        })),
+        Event::End(TagEnd::Heading(level)) => Some(Event::End(TagEnd::Heading(deeper(level)))),
         Event::Start(Tag::Image { dest_url, .. }) => {
             Some(Event::Text(CowStr::from(format!("[image {dest_url}: "))))
         }
@@ -1109,6 +1144,16 @@ fn markdown(out: &mut String, text: &str) {
         other => Some(other),
     });
     pulldown_cmark::html::push_html(out, events);
+}
+
+/// A heading level three deeper (at most h6).
+fn deeper(level: pulldown_cmark::HeadingLevel) -> pulldown_cmark::HeadingLevel {
+    use pulldown_cmark::HeadingLevel::*;
+    match level {
+        H1 => H4,
+        H2 => H5,
+        _ => H6,
+    }
 }
 
 /// A CSV file as a table (the first row is the header), in a collapsible block.

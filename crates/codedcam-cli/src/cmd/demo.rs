@@ -238,16 +238,16 @@ fn reconstruct(
     )?;
     let (t_omp, t_gap) = (info.elapsed.as_secs_f64(), ginfo.elapsed.as_secs_f64());
     rec.timing("OMP", t_omp).timing("GAP-TV", t_gap);
-    let what = "pixel-bump capture";
+    rec.param("reconstructed", "the pixel-bump capture");
     rec.video(
-        &format!("OMP, {what}"),
+        "OMP",
         "omp.npy",
         Some("truth.npy"),
         Some(&m_omp),
         Some(t_omp),
     );
     rec.video(
-        &format!("GAP-TV, {what}"),
+        "GAP-TV",
         "gap-tv.npy",
         Some("truth.npy"),
         Some(&m_gap),

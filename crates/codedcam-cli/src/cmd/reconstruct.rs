@@ -158,6 +158,10 @@ pub struct ReconstructArgs {
     /// Also write an animated GIF
     #[arg(long, value_name = "FILE")]
     gif: Option<PathBuf>,
+    /// Also write OUT.report.html beside -o OUT.npy: one self-contained page of the run (see `codedcam
+    /// report`; the run record OUT.run.json is always written)
+    #[arg(long)]
+    report: bool,
 }
 
 /// Loads a coded image, picking one image of an (N, H, W) stack.
@@ -217,6 +221,9 @@ struct Staged {
     tiff: bool,
     png_dir: Option<PathBuf>,
     gif: Option<PathBuf>,
+    /// The run record (OUT.run.json) and, with --report, the page (OUT.report.html).
+    record: PathBuf,
+    html: Option<PathBuf>,
 }
 
 /// Checks every output path before any work (and stages them).
@@ -241,12 +248,26 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
         ),
         None => None,
     };
+    let (record, html) = super::report::beside(&a.output, a.report)?;
+    let record = outputs
+        .file(&record)
+        .with_context(|| format!("the run record {}", record.display()))?;
+    let html = match html {
+        Some(h) => Some(
+            outputs
+                .file(&h)
+                .with_context(|| format!("the report {} (--report)", h.display()))?,
+        ),
+        None => None,
+    };
     Ok(Staged {
         outputs,
         npy,
         tiff: super::is_tiff(&a.output),
         png_dir,
         gif,
+        record,
+        html,
     })
 }
 
@@ -344,6 +365,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         }
         bar.set_position(p.done as u64);
     };
+    let started = std::time::Instant::now();
     let (estimate, info) = codedcam::parallel::with_threads(threads, || {
         method::reconstruct(
             solver,
@@ -394,7 +416,60 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         ),
         _ => {}
     }
-    write_outputs(staged, &estimate)
+    let rec = run_record(
+        &a,
+        solver,
+        (t, h, w),
+        threads,
+        started.elapsed().as_secs_f64(),
+    );
+    write_outputs(staged, &estimate, &rec, &a.output)
+}
+
+/// The run record of a reconstruction (no ground truth: `eval` measures against one).
+fn run_record(
+    a: &ReconstructArgs,
+    solver: Solver,
+    (t, h, w): (usize, usize, usize),
+    threads: Option<usize>,
+    seconds: f64,
+) -> codedcam_io::report::RunRecord {
+    let mut rec = super::report::record("reconstruct");
+    let shown = |o: Option<String>| o.unwrap_or_else(|| "default".to_string());
+    rec.param("coded image", a.coded.display())
+        .param("mask", a.mask.display())
+        .param("T x H x W", format!("{t} x {h} x {w}"))
+        .param("solver", solver);
+    if solver == Solver::Omp {
+        rec.param(
+            "dictionary",
+            shown(a.dict.as_ref().map(|d| d.display().to_string())),
+        )
+        .param("sparsity", a.omp.sparsity)
+        .param("tolerance", a.omp.tolerance)
+        .param("stride", a.omp.stride);
+    }
+    if matches!(solver, Solver::GapTv | Solver::GapTv3) {
+        rec.param("iterations", shown(a.iterations.map(|v| v.to_string())))
+            .param("TV weight", shown(a.tv_weight.map(|v| v.to_string())))
+            .param(
+                "final TV weight",
+                shown(a.tv_weight_final.map(|v| v.to_string())),
+            );
+    }
+    if solver == Solver::Desci {
+        rec.param("preset", format!("{:?}", a.preset).to_lowercase())
+            .param("schedule", shown(a.schedule.clone()));
+    }
+    rec.param("threads", shown(threads.map(|v| v.to_string())))
+        .param("clip to [0, 1]", !a.no_clip)
+        .timing(solver_label(solver), seconds);
+    let name = a
+        .output
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    rec.video(solver_label(solver), &name, None, None, Some(seconds));
+    rec
 }
 
 /// The working set of a reconstruction, checked against the memory budget before it starts: the estimate,
@@ -473,7 +548,12 @@ fn warn_never_open(op: &codedcam::sensing::CodedExposure) {
     }
 }
 
-fn write_outputs(staged: Staged, video: &Video) -> Result<()> {
+fn write_outputs(
+    staged: Staged,
+    video: &Video,
+    rec: &codedcam_io::report::RunRecord,
+    output: &std::path::Path,
+) -> Result<()> {
     if staged.tiff {
         codedcam_io::save_tiff(&staged.npy, video)
     } else {
@@ -488,8 +568,20 @@ fn write_outputs(staged: Staged, video: &Video) -> Result<()> {
     if let Some(g) = &staged.gif {
         codedcam_io::save_gif(g, &[video.view()], 8).context("writing the GIF (--gif)")?;
     }
+    let base = output
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let name = rec.videos[0].path.as_str();
+    super::report::write(
+        rec,
+        &staged.record,
+        staged.html.as_deref(),
+        base,
+        &[(name, &staged.npy)],
+    )?;
     staged
         .outputs
         .commit()
-        .context("putting the outputs in place (-o, --png-dir, --gif)")
+        .context("putting the outputs in place (-o, --png-dir, --gif, the run record, --report)")
 }

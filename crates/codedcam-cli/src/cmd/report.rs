@@ -66,12 +66,34 @@ fn default_output(path: &Path) -> PathBuf {
     path.with_file_name(file)
 }
 
-/// A new record of this process's command line.
+/// A new record of this process's command line (the program as its file name, not its full path).
 pub(crate) fn record(command: &str) -> RunRecord {
     RunRecord::new(
         command,
-        std::env::args_os().map(|a| a.to_string_lossy().into_owned()),
+        std::env::args_os().enumerate().map(|(i, a)| {
+            let p = Path::new(&a);
+            match p.file_name() {
+                Some(n) if i == 0 => n.to_string_lossy().into_owned(),
+                _ => a.to_string_lossy().into_owned(),
+            }
+        }),
     )
+}
+
+/// The run record (OUT.run.json) and, when `report`, the page (OUT.report.html) beside an output file
+/// OUT.EXT; each must be new or one codedcam wrote, so that no user file is replaced.
+pub(crate) fn beside(output: &Path, report: bool) -> Result<(PathBuf, Option<PathBuf>)> {
+    let stem = output
+        .file_stem()
+        .map_or_else(|| "out".to_string(), |s| s.to_string_lossy().into_owned());
+    let record = output.with_file_name(format!("{stem}.run.json"));
+    report::check_replaceable(&record)
+        .with_context(|| format!("the run record of -o {}", output.display()))?;
+    let html = report.then(|| output.with_file_name(format!("{stem}.report.html")));
+    if let Some(h) = &html {
+        report::check_replaceable(h).with_context(|| format!("--report {}", h.display()))?;
+    }
+    Ok((record, html))
 }
 
 /// Writes `rec` to `record` and, when `html` is given, its page there: both paths are staged outputs.
@@ -91,4 +113,61 @@ pub(crate) fn write(
         super::write_text(html, &page)?;
     }
     Ok(())
+}
+
+/// The run record of a study run in `dir`: its parameters, the time of this run, and its files (results.md,
+/// the PNG plots and montages, results.csv, config.toml).
+pub(crate) fn study_record(
+    dir: &Path,
+    name: &str,
+    quick: bool,
+    videos: &[String],
+    seconds: f64,
+) -> Result<RunRecord> {
+    let mut rec = record("study");
+    rec.param("study", name).param("quick", quick).param(
+        "videos",
+        if videos.is_empty() {
+            "built-in scenes (config.toml)".to_string()
+        } else {
+            videos.join(", ")
+        },
+    );
+    rec.timing(
+        "this run (a resumed run counts only its new cells)",
+        seconds,
+    );
+    rec.file("Results", "results.md");
+    let mut pngs: Vec<String> = std::fs::read_dir(dir)
+        .with_context(|| format!("listing the study folder {}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    pngs.sort();
+    for p in &pngs {
+        rec.file(p.trim_end_matches(".png"), p);
+    }
+    rec.file("All measurements", "results.csv")
+        .file("Configuration", "config.toml");
+    Ok(rec)
+}
+
+/// Writes `rec` as DIR/run.json and, when `html`, DIR/report.html, both or neither.
+pub(crate) fn write_in_folder(rec: &RunRecord, dir: &Path, html: bool) -> Result<()> {
+    let mut outputs = codedcam_io::atomic::Outputs::new();
+    let target = dir.join(report::RECORD);
+    report::check_replaceable(&target).context("the run record")?;
+    let record = outputs.file(&target).context("the run record")?;
+    let page = if html {
+        let target = dir.join(report::REPORT);
+        report::check_replaceable(&target).context("--report")?;
+        Some(outputs.file(&target).context("--report")?)
+    } else {
+        None
+    };
+    write(rec, &record, page.as_deref(), dir, &[])?;
+    outputs
+        .commit()
+        .with_context(|| format!("putting the run record in place in {}", dir.display()))
 }

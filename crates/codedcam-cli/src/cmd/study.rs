@@ -54,6 +54,10 @@ pub struct StudyArgs {
     /// not write
     #[arg(short, long, value_name = "DIR")]
     output: PathBuf,
+    /// Also write DIR/report.html: one self-contained page of the study (see `codedcam report`; the run
+    /// record DIR/run.json is always written)
+    #[arg(long)]
+    report: bool,
 }
 
 /// The most built-in scenes a study runs on.
@@ -303,11 +307,15 @@ pub fn run(a: StudyArgs) -> Result<()> {
     }
     let dir = &a.output;
     let resume = prepare_dir(dir, &file)?;
+    let started = std::time::Instant::now();
     section.run(&Ctx {
         dir,
         scenes: &scenes,
         resume,
-    })
+    })?;
+    let seconds = started.elapsed().as_secs_f64();
+    let rec = super::report::study_record(dir, &a.name, a.quick, &a.videos, seconds)?;
+    super::report::write_in_folder(&rec, dir, a.report)
 }
 
 fn load_scenes(s: &Scenes, frames: usize, var: Option<&str>) -> Result<Vec<StudyScene>> {
@@ -368,7 +376,8 @@ fn load_scenes(s: &Scenes, frames: usize, var: Option<&str>) -> Result<Vec<Study
 pub(crate) const MARKER: &str = ".codedcam-study";
 
 const MARKER_TEXT: &str = "This folder is the output of `codedcam study`. The study writes, replaces and removes \
-    its own files here (config.toml, results.csv, results.md, *.png, frames/, dicts/learned-*.npy) when it is run \
+    its own files here (config.toml, results.csv, results.md, *.png, run.json, report.html, frames/,
+    dicts/learned-*.npy) when it is run \
     again with this folder as -o DIR. Remove this file to keep codedcam from touching the folder.\n";
 
 /// Checks that `dir` is a study folder or may become one: missing, empty, or holding [`MARKER`]. A non-empty
