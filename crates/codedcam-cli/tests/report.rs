@@ -196,6 +196,27 @@ fn reconstruct_report_without_truth_leaves_the_error_panel_out() {
     assert!(plain.join("e.run.json").is_file() && !plain.join("e.report.html").exists());
     ok(&codedcam(&["report", p(&plain)]));
     assert_eq!(decode_images(&read(&plain.join("report.html"))).len(), 1);
+    // Two records in one folder: one section each, in name order; the page is replaced (codedcam wrote it).
+    let out3 = plain.join("f.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&coded),
+        "--mask",
+        p(&mask),
+        "-q",
+        "-o",
+        p(&out3),
+    ]));
+    ok(&codedcam(&["report", p(&plain)]));
+    let both = read(&plain.join("report.html"));
+    assert_eq!(decode_images(&both).len(), 2);
+    assert_eq!(both.matches("<section>").count(), 2);
+    let (e, f) = (
+        both.find("e.run.json").unwrap(),
+        both.find("f.run.json").unwrap(),
+    );
+    assert!(e < f);
+    assert!(both.contains("OMP") && both.contains("GAP-TV"));
 }
 
 #[test]
