@@ -26,6 +26,8 @@
 //! * `npyz` parses `.npy` headers; `png` and `gif` encode and decode images; `flate2` inflates MATLAB's
 //!   compressed elements (the `matfile` crate was evaluated and not used, see [`mat`]); `tempfile` makes the
 //!   temporary files of atomic writes.
+//! * [`report`]: run records (`run.json`, with `serde` / `serde_json`) and the self-contained HTML report
+//!   (`base64` for its inline images, `pulldown-cmark` for the studies' Markdown, `csv` for their tables).
 //!
 //! ```
 //! let dir = tempfile::tempdir().unwrap();

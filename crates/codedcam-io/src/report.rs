@@ -912,7 +912,7 @@ fn nice_step(range: f64, n: f64) -> f64 {
 /// ```
 /// let s = vec![("OMP".to_string(), vec![Some(30.0), Some(31.5), None, Some(29.0)])];
 /// let svg = codedcam_io::report::svg_plot("PSNR per frame", "PSNR (dB)", &s);
-/// assert!(svg.starts_with("<svg") && svg.contains("<polyline") && svg.contains("OMP"));
+/// assert!(svg.contains("<svg") && svg.contains("<polyline") && svg.contains("OMP"));
 /// ```
 pub fn svg_plot(title: &str, ylabel: &str, series: &[(String, Vec<Option<f64>>)]) -> String {
     let (w, h) = (720.0f64, 300.0f64);

@@ -473,7 +473,7 @@ fn run_record(
 }
 
 /// The working set of a reconstruction, checked against the memory budget before it starts: the estimate,
-/// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each), the mask's operator, the
+/// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each; three more with --report), the mask's operator, the
 /// dictionary with its per-mask tables, and each thread's patch scratch.
 fn estimate_memory(
     a: &ReconstructArgs,
@@ -487,7 +487,9 @@ fn estimate_memory(
     let threads =
         threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |p| p.get()));
     let per_thread = bytes(&[atoms.max(1), dim.max(64)], 4 * 4) + (8 << 20);
-    let total = video * 5 + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128;
+    // --report reads the estimate back and builds its animation (a clipped copy, the GIF's frames).
+    let copies = if a.report { 8 } else { 5 };
+    let total = video * copies + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128;
     crate::budget::check(
         &format!(
             "reconstructing {t} x {h} x {w} (T x H x W){}",
