@@ -89,11 +89,14 @@ pub(crate) fn beside(output: &Path, report: bool) -> Result<(PathBuf, Option<Pat
     let record = output.with_file_name(format!("{stem}.run.json"));
     report::check_replaceable(&record)
         .with_context(|| format!("the run record of -o {}", output.display()))?;
-    let html = report.then(|| output.with_file_name(format!("{stem}.report.html")));
-    if let Some(h) = &html {
-        report::check_replaceable(h).with_context(|| format!("--report {}", h.display()))?;
+    let page = output.with_file_name(format!("{stem}.report.html"));
+    if report {
+        report::check_replaceable(&page).with_context(|| format!("--report {}", page.display()))?;
+        Ok((record, Some(page)))
+    } else {
+        note_stale(&page);
+        Ok((record, None))
     }
-    Ok((record, html))
 }
 
 /// Writes `rec` to `record` and, when `html` is given, its page there: both paths are staged outputs.
@@ -164,10 +167,22 @@ pub(crate) fn write_in_folder(rec: &RunRecord, dir: &Path, html: bool) -> Result
         report::check_replaceable(&target).context("--report")?;
         Some(outputs.file(&target).context("--report")?)
     } else {
+        note_stale(&dir.join(report::REPORT));
         None
     };
     write(rec, &record, page.as_deref(), dir, &[])?;
     outputs
         .commit()
         .with_context(|| format!("putting the run record in place in {}", dir.display()))
+}
+
+/// Says that a page of an earlier run stays as it was when this run writes none.
+fn note_stale(page: &Path) {
+    if page.is_file() {
+        eprintln!(
+            "note: {} is the report of an earlier run (this run was without --report); `codedcam report` \
+             rewrites it",
+            page.display()
+        );
+    }
 }
