@@ -719,8 +719,8 @@ pub fn load_scenes(s: &Scenes, frames: usize, var: Option<&str>) -> Result<Vec<S
 pub const MARKER: &str = ".codedcam-study";
 
 const MARKER_TEXT: &str = "This folder is the output of `codedcam study`. The study writes, replaces and removes \
-    its own files here (config.toml, results.csv, results.md, *.png, frames/, dicts/learned-*.npy) when it is run \
-    again with this folder as -o DIR. Remove this file to keep codedcam from touching the folder.\n";
+    its own files here (config.toml, results.csv, results.md, *.png, run.json, report.html, frames/, \
+    dicts/learned-*.npy) when it is run again with this folder as -o DIR. Remove this file to keep codedcam from touching the folder.\n";
 
 /// Checks that `dir` is a study folder or may become one: missing, empty, or holding [`MARKER`]. A non-empty
 /// folder without the marker is refused (nothing in it is touched); `label` names the folder's option in the

@@ -40,6 +40,10 @@ pub struct StudyArgs {
     /// not write
     #[arg(short, long, value_name = "DIR")]
     output: PathBuf,
+    /// Also write DIR/report.html: one self-contained page of the study (see `codedcam report`; the run
+    /// record DIR/run.json is always written)
+    #[arg(long)]
+    report: bool,
 }
 
 fn bar(total: usize, template: &str) -> ProgressBar {
@@ -104,11 +108,15 @@ pub fn run(a: StudyArgs) -> Result<()> {
         videos: &a.videos,
         var: a.var.as_deref(),
     };
+    let started = std::time::Instant::now();
     let results = study::request(&request, &a.output, "-o", &|p| show(&current, p));
     if let Some(b) = current.into_inner().unwrap_or_else(|e| e.into_inner()) {
         b.finish_and_clear();
     }
     let results = results?;
+    let seconds = started.elapsed().as_secs_f64();
+    let rec = super::report::study_record(&a.output, &a.name, a.quick, &a.videos, seconds)?;
+    super::report::write_in_folder(&rec, &a.output, a.report)?;
     outln!("{}", results.summary)?;
     let files: Vec<String> = results
         .files
