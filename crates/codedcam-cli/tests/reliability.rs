@@ -1239,3 +1239,42 @@ fn file_errors_keep_the_library_error_as_their_source() {
         stderr(&o)
     );
 }
+
+/// The prototype commands budget what their flags ask for before reading anything: a 10^6 x 10^6 dot grid or
+/// 10^15 vignetting bins is refused at once with exit 2, naming the flag.
+#[test]
+fn calibration_flags_are_budgeted_before_any_input_is_read() {
+    let o = codedcam(&[
+        "calibrate",
+        "--dark",
+        "no.npy",
+        "--flat",
+        "no.npy",
+        "--patterns",
+        "no",
+        "--grid",
+        "no.npy",
+        "--grid-rows",
+        "1000000",
+        "--grid-cols",
+        "1000000",
+        "--grid-pitch",
+        "4",
+        "--grid-origin",
+        "2,2",
+        "--grid-radius",
+        "1",
+        "-o",
+        "never",
+    ]);
+    assert_error(&o, &["memory budget", "--grid-rows"]);
+    assert!(!Path::new("never").exists());
+    let o = codedcam(&[
+        "characterize",
+        "vignetting",
+        "no.npy",
+        "--bins",
+        "1000000000000000",
+    ]);
+    assert_error(&o, &["memory budget", "--bins"]);
+}

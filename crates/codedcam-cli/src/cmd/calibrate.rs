@@ -65,10 +65,28 @@ pub struct CalibrateArgs {
 /// Runs `codedcam calibrate`.
 pub fn run(a: CalibrateArgs) -> Result<()> {
     let out = super::Output::folder(&a.output, "-o")?;
+    use crate::budget::{bytes, check};
+    // What the flags alone ask for: the dot list of the grid and the vignetting profile.
+    check(
+        &format!(
+            "a {}x{} dot grid (--grid-rows, --grid-cols) and {} vignetting bins (--vignetting-bins)",
+            a.grid_rows, a.grid_cols, a.vignetting_bins
+        ),
+        bytes(&[a.grid_rows, a.grid_cols], 64) + bytes(&[a.vignetting_bins], 32),
+    )?;
     let dark = load_frame(&a.dark, a.bits, "--dark")?;
     let flat = load_frame(&a.flat, a.bits, "--flat")?;
     let patterns = load_stack(&a.patterns, a.bits, "--patterns")?;
     let gridc = load_frame(&a.grid, a.bits, "--grid")?;
+    // The working set of the calibration: the pattern stack's normalised and warped copies and the effective
+    // mask (f32), a dozen sensor-size images (photometry, vignetting, the grid's detection), on top of the
+    // inputs already read.
+    let (t, ph, pw) = patterns.dim();
+    let (h, w) = dark.dim();
+    check(
+        &format!("calibrating {t} pattern captures of {pw}x{ph} pixels and {w}x{h} sensor images"),
+        bytes(&[t, ph, pw], 4 * 3) + bytes(&[h, w], 4 * 12),
+    )?;
     let grid = DotGrid {
         rows: a.grid_rows,
         cols: a.grid_cols,

@@ -124,6 +124,7 @@ pub fn run(c: CharacterizeCommand) -> Result<()> {
         CharacterizeCommand::LightEfficiency(a) => {
             let with = load_frame(&a.with_path, a.bits, "--with")?;
             let without = load_frame(&a.without_path, a.bits, "--without")?;
+            frames_budget("comparing --with and --without", with.dim(), 4)?;
             let dark = a
                 .dark
                 .as_deref()
@@ -144,7 +145,12 @@ pub fn run(c: CharacterizeCommand) -> Result<()> {
         }
         CharacterizeCommand::Mtf(a) => mtf(a)?,
         CharacterizeCommand::Vignetting(a) => {
+            crate::budget::check(
+                &format!("{} vignetting bins (--bins)", a.bins),
+                crate::budget::bytes(&[a.bins], 32),
+            )?;
             let flat = load_frame(&a.flat, a.bits, "flat field")?;
+            frames_budget("the vignetting map of the flat field", flat.dim(), 4)?;
             let flat = match &a.dark {
                 Some(p) => {
                     let d = load_frame(p, a.bits, "--dark")?;
@@ -174,6 +180,8 @@ pub fn run(c: CharacterizeCommand) -> Result<()> {
 
 fn mtf(a: &MtfArgs) -> Result<()> {
     let img = load_frame(&a.edge, a.bits, "edge image")?;
+    // Per region: the cut-out, the 4x oversampled edge spread function and its derivative, a 640 x 480 plot.
+    frames_budget("measuring the MTF of the edge image", img.dim(), 6)?;
     let regions: Vec<Option<Region>> = if a.region.is_empty() {
         vec![None]
     } else {
@@ -250,6 +258,15 @@ fn mtf(a: &MtfArgs) -> Result<()> {
         outln!("{}", serde_json::to_string_pretty(&v)?)?;
     }
     Ok(())
+}
+
+/// Checks that `copies` f32 images of `dim` fit the memory budget (the working set of a measurement on
+/// captures already read).
+fn frames_budget(what: &str, dim: (usize, usize), copies: usize) -> Result<()> {
+    crate::budget::check(
+        &format!("{what} ({}x{} pixels)", dim.1, dim.0),
+        crate::budget::bytes(&[dim.0, dim.1], 4 * copies),
+    )
 }
 
 fn suffixed(p: &Path, k: usize) -> PathBuf {
