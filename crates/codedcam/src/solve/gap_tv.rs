@@ -278,27 +278,32 @@ fn gap_loop(
     y: ArrayView2<'_, f32>,
     p: &GapTvParams,
     observer: Option<&(dyn Fn(IterationReport) + Sync)>,
-    theta: &mut ArrayViewMut3<'_, f32>,
+    out: &mut ArrayViewMut3<'_, f32>,
     start: Instant,
 ) -> Result<GapTvInfo> {
     let mask = op.mask();
+    let mask = mask.as_standard_layout();
+    let y = y.as_standard_layout();
     let t = mask.shape()[0];
     let (h, w) = op.image_dim();
     let inv_r: Array2<f32> = op
         .gram_diagonal()
         .mapv(|r| if r == 0.0 { 1.0 } else { 1.0 / r });
+    let inv_r = inv_r.as_standard_layout().into_owned();
     let ynorm = y
         .iter()
         .map(|&v| (v as f64) * (v as f64))
         .sum::<f64>()
         .sqrt()
         .max(1e-30);
-    // θ₀ = Φᵀ y.
-    op.adjoint_into(y, theta.view_mut())?;
+    // θ₀ = Φᵀ y. Every buffer is allocated here, once; the iterations allocate nothing.
+    let mut theta = Array3::<f32>::zeros((t, h, w));
+    op.adjoint_into(y.view(), theta.view_mut())?;
     let mut x = Array3::<f32>::zeros((t, h, w));
     let mut b = Array2::<f32>::zeros((h, w));
     let mut ybar = Array2::<f32>::zeros((h, w));
-    let mut e = Array2::<f32>::zeros((h, w));
+    let mut projection =
+        crate::solve::pnp::Projection::new(mask.view(), y.view(), inv_r.view(), p.step);
     let mut scratch: Vec<TvScratch> = (0..t)
         .map(|_| {
             let mut s = TvScratch::new(h, w);
@@ -306,38 +311,17 @@ fn gap_loop(
             s
         })
         .collect();
-    let mut last_residual = f64::NAN;
     for it in 0..p.iterations {
-        op.apply_into(theta.view(), b.view_mut())?;
-        if p.accelerated {
-            Zip::from(&mut ybar)
-                .and(&y)
-                .and(&b)
-                .for_each(|a, &yv, &bv| *a += yv - bv);
-            Zip::from(&mut e)
-                .and(&ybar)
-                .and(&b)
-                .and(&inv_r)
-                .for_each(|e, &a, &bv, &ir| *e = (a - bv) * ir);
-        } else {
-            Zip::from(&mut e)
-                .and(&y)
-                .and(&b)
-                .and(&inv_r)
-                .for_each(|e, &yv, &bv, &ir| *e = (yv - bv) * ir);
-        }
-        // x = θ + λ Φᵀ e.
-        crate::solve::pnp::project(&mut x, theta.view(), &mask, &e, p.step);
-        // Residual of the projected estimate (reported to the observer).
-        let residual = if observer.is_some() {
-            op.apply_into(x.view(), b.view_mut())?;
-            let r: f64 = Zip::from(&y)
-                .and(&b)
-                .fold(0f64, |a, &yv, &bv| a + ((yv - bv) as f64).powi(2));
-            r.sqrt() / ynorm
-        } else {
-            f64::NAN
-        };
+        // b = Φθ, ȳ and e, x = θ + λ Φᵀ e in one pass; with an observer, also ‖y − Φx‖² of the projected
+        // estimate (reported before the denoiser).
+        let r2 = projection.run(
+            theta.view(),
+            &mut ybar,
+            &mut b,
+            &mut x,
+            p.accelerated,
+            observer.is_some(),
+        );
         // θ ← TV(x), per sub-frame, in parallel.
         let weight = p.weight_at(it);
         let tv_iter = p.tv_iterations;
@@ -354,17 +338,16 @@ fn gap_loop(
             obs(IterationReport {
                 iteration: it + 1,
                 iterations: p.iterations,
-                residual,
+                residual: r2.sqrt() / ynorm,
                 tv_weight: weight,
             });
         }
-        last_residual = residual;
     }
-    let _ = last_residual;
     op.apply_into(theta.view(), b.view_mut())?;
     let r: f64 = Zip::from(&y)
         .and(&b)
         .fold(0f64, |a, &yv, &bv| a + ((yv - bv) as f64).powi(2));
+    out.assign(&theta);
     Ok(GapTvInfo {
         iterations: p.iterations,
         residual: r.sqrt() / ynorm,

@@ -16,7 +16,8 @@ use super::prior::Denoiser;
 use crate::sensing::CodedExposure;
 use crate::video::{check_finite, fmt_shape, Video};
 use crate::{Error, Result};
-use ndarray::{Array2, Array3, ArrayView2, ArrayView3, Axis, Zip};
+use ndarray::{Array2, Array3, ArrayView2, ArrayView3, ArrayViewMut3, Axis, Zip};
+use rayon::prelude::*;
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 
@@ -238,7 +239,10 @@ pub fn reconstruct(
         ));
     }
     check_finite("coded image", coded)?;
+    let coded = coded.as_standard_layout();
+    let coded = coded.view();
     let mask = op.mask();
+    let mask = mask.as_standard_layout();
     let mut theta = match warm {
         Some(w0) => {
             if w0.shape() != mask.shape() {
@@ -249,7 +253,7 @@ pub fn reconstruct(
                 ));
             }
             check_finite("warm start", w0)?;
-            w0.to_owned()
+            w0.as_standard_layout().into_owned()
         }
         None => op.adjoint(coded)?,
     };
@@ -273,34 +277,18 @@ pub fn reconstruct(
         .max(1e-30);
     let mut ybar = coded.to_owned();
     let mut b = Array2::<f32>::zeros((h, w));
-    let mut e = Array2::<f32>::zeros((h, w));
+    let mut projection = Projection::new(mask.view(), coded, inv_r.view(), params.step);
     let mut x = Array3::<f32>::zeros(mask.raw_dim());
     let mut v = Array3::<f32>::zeros(mask.raw_dim());
     let mut dual = Array3::<f32>::zeros(mask.raw_dim());
     let total = params.iterations();
-    let step = params.step;
     let mut done = 0;
     let mut stopped = false;
     'stages: for stage in &params.stages {
         for _ in 0..stage.iterations {
             match params.scheme {
                 Scheme::Gap { accelerated } => {
-                    op.apply_into(theta.view(), b.view_mut())?;
-                    let target = if accelerated {
-                        Zip::from(&mut ybar)
-                            .and(&coded)
-                            .and(&b)
-                            .for_each(|a, &yv, &bv| *a += yv - bv);
-                        ybar.view()
-                    } else {
-                        coded
-                    };
-                    Zip::from(&mut e)
-                        .and(&target)
-                        .and(&b)
-                        .and(&inv_r)
-                        .for_each(|e, &a, &bv, &ir| *e = (a - bv) * ir);
-                    project(&mut x, theta.view(), &mask, &e, step);
+                    projection.run(theta.view(), &mut ybar, &mut b, &mut x, accelerated, false);
                     denoiser.denoise(x.view(), stage.sigma, theta.view_mut())?;
                 }
                 Scheme::Admm { .. } => {
@@ -309,13 +297,7 @@ pub fn reconstruct(
                         .and(&theta)
                         .and(&dual)
                         .for_each(|v, &t, &d| *v = t + d);
-                    op.apply_into(v.view(), b.view_mut())?;
-                    Zip::from(&mut e)
-                        .and(&coded)
-                        .and(&b)
-                        .and(&inv_r)
-                        .for_each(|e, &a, &bv, &ir| *e = (a - bv) * ir);
-                    project(&mut x, v.view(), &mask, &e, step);
+                    projection.run(v.view(), &mut ybar, &mut b, &mut x, false, false);
                     Zip::from(&mut v)
                         .and(&x)
                         .and(&dual)
@@ -357,22 +339,198 @@ pub fn reconstruct(
     ))
 }
 
-/// `x = base + λ S ⊙ e` for every sub-frame (the projection step GAP-TV shares).
-pub(crate) fn project(
-    x: &mut Array3<f32>,
-    base: ArrayView3<'_, f32>,
-    mask: &ArrayView3<'_, f32>,
-    e: &Array2<f32>,
+/// GAP's projection step, fused into one pass over the image in row bands (in parallel):
+/// `b = Φθ`; accelerated: `ȳ ← ȳ + (y − b)` and the target is `ȳ`, else `y`; `e = (target − b) ⊘ R`;
+/// `x = θ + λ S_t ⊙ e` for every sub-frame; optionally `Σ (y − Φx)²`. Shared by GAP-TV, plug-and-play GAP
+/// and ADMM (whose step is the plain one from `θ + b`). Each pixel's arithmetic is that of the unfused
+/// loops, in the same order; the bands are fixed by the image width alone, so the result (and the summed
+/// residual) is the same for any number of threads.
+pub(crate) struct Projection<'a> {
+    mask: ArrayView3<'a, f32>,
+    y: ArrayView2<'a, f32>,
+    inv_r: ArrayView2<'a, f32>,
     step: f32,
-) {
-    Zip::from(x.axis_iter_mut(Axis(0)))
-        .and(base.axis_iter(Axis(0)))
-        .and(mask.axis_iter(Axis(0)))
-        .for_each(|mut xf, th, sf| {
-            Zip::from(&mut xf)
-                .and(&th)
-                .and(&sf)
-                .and(e)
-                .for_each(|xv, &tv, &sv, &ev| *xv = tv + step * sv * ev);
-        });
+    rows: usize,
+    partial: Vec<f64>,
+}
+
+/// Pixels per band of [`Projection`] (a band is whole rows, at least one).
+const BAND_PIXELS: usize = 2048;
+
+impl<'a> Projection<'a> {
+    /// The step for `mask` (T, H, W), coded image `y` and `inv_r = 1 ⊘ R`, all in standard layout.
+    pub(crate) fn new(
+        mask: ArrayView3<'a, f32>,
+        y: ArrayView2<'a, f32>,
+        inv_r: ArrayView2<'a, f32>,
+        step: f32,
+    ) -> Self {
+        debug_assert!(mask.is_standard_layout() && y.is_standard_layout());
+        debug_assert!(inv_r.is_standard_layout());
+        let w = mask.shape()[2].max(1);
+        Projection {
+            mask,
+            y,
+            inv_r,
+            step,
+            rows: (BAND_PIXELS / w).max(1),
+            partial: Vec::new(),
+        }
+    }
+
+    /// Runs the step from `theta` into `x`, with `ybar` (updated when `accelerated`) and `b` as (H, W)
+    /// scratch, all in standard layout. Returns `Σ (y − Φx)²` when `residual` is set, else 0.
+    pub(crate) fn run(
+        &mut self,
+        theta: ArrayView3<'_, f32>,
+        ybar: &mut Array2<f32>,
+        b: &mut Array2<f32>,
+        x: &mut Array3<f32>,
+        accelerated: bool,
+        residual: bool,
+    ) -> f64 {
+        debug_assert!(theta.is_standard_layout() && x.is_standard_layout());
+        let (rows, step) = (self.rows, self.step);
+        let simd = crate::solve::tv::kernels::simd();
+        x.axis_chunks_iter_mut(Axis(1), rows)
+            .into_par_iter()
+            .zip(theta.axis_chunks_iter(Axis(1), rows).into_par_iter())
+            .zip(self.mask.axis_chunks_iter(Axis(1), rows).into_par_iter())
+            .zip(self.y.axis_chunks_iter(Axis(0), rows).into_par_iter())
+            .zip(self.inv_r.axis_chunks_iter(Axis(0), rows).into_par_iter())
+            .zip(ybar.axis_chunks_iter_mut(Axis(0), rows).into_par_iter())
+            .zip(b.axis_chunks_iter_mut(Axis(0), rows).into_par_iter())
+            .map(|((((((mut x, th), s), y), ir), mut ybar), mut b)| {
+                let band = Band {
+                    y: y.to_slice().expect("standard layout"),
+                    inv_r: ir.to_slice().expect("standard layout"),
+                    ybar: ybar.as_slice_mut().expect("standard layout"),
+                    b: b.as_slice_mut().expect("standard layout"),
+                };
+                band.run(simd, x.view_mut(), th, s, step, accelerated, residual)
+            })
+            .collect_into_vec(&mut self.partial);
+        self.partial.iter().sum()
+    }
+}
+
+/// The first `n` values of sub-frame `t` of a standard-layout band.
+fn plane<'v>(a: ArrayView3<'v, f32>, t: usize, n: usize) -> &'v [f32] {
+    let s = a
+        .index_axis_move(Axis(0), t)
+        .to_slice()
+        .expect("standard layout");
+    &s[..n]
+}
+
+/// The (H, W) rows of one band of [`Projection::run`].
+struct Band<'b> {
+    y: &'b [f32],
+    inv_r: &'b [f32],
+    ybar: &'b mut [f32],
+    b: &'b mut [f32],
+}
+
+impl Band<'_> {
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        self,
+        simd: bool,
+        x: ArrayViewMut3<'_, f32>,
+        theta: ArrayView3<'_, f32>,
+        mask: ArrayView3<'_, f32>,
+        step: f32,
+        accelerated: bool,
+        residual: bool,
+    ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if simd && crate::cpu::Features::get().avx2_fma {
+            // SAFETY: the processor has AVX2 and FMA (checked just above).
+            return unsafe { self.run_avx2(x, theta, mask, step, accelerated, residual) };
+        }
+        let _ = simd;
+        self.run_body(x, theta, mask, step, accelerated, residual)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn run_avx2(
+        self,
+        x: ArrayViewMut3<'_, f32>,
+        theta: ArrayView3<'_, f32>,
+        mask: ArrayView3<'_, f32>,
+        step: f32,
+        accelerated: bool,
+        residual: bool,
+    ) -> f64 {
+        self.run_body(x, theta, mask, step, accelerated, residual)
+    }
+
+    #[inline(always)]
+    fn run_body(
+        self,
+        mut x: ArrayViewMut3<'_, f32>,
+        theta: ArrayView3<'_, f32>,
+        mask: ArrayView3<'_, f32>,
+        step: f32,
+        accelerated: bool,
+        residual: bool,
+    ) -> f64 {
+        let Band { y, inv_r, ybar, b } = self;
+        let n = b.len();
+        let plane = |a, t| plane(a, t, n);
+        let (y, inv_r, ybar) = (&y[..n], &inv_r[..n], &mut ybar[..n]);
+        // b = Φθ.
+        b.fill(0.0);
+        for t in 0..mask.shape()[0] {
+            let (s, th) = (plane(mask.view(), t), plane(theta.view(), t));
+            for k in 0..n {
+                b[k] += s[k] * th[k];
+            }
+        }
+        // e = (target − b) ⊘ R, into b.
+        if accelerated {
+            for k in 0..n {
+                let bv = b[k];
+                ybar[k] += y[k] - bv;
+                b[k] = (ybar[k] - bv) * inv_r[k];
+            }
+        } else {
+            for k in 0..n {
+                b[k] = (y[k] - b[k]) * inv_r[k];
+            }
+        }
+        // x = θ + λ S ⊙ e.
+        for t in 0..mask.shape()[0] {
+            let (s, th) = (plane(mask.view(), t), plane(theta.view(), t));
+            let xt = x
+                .index_axis_mut(Axis(0), t)
+                .into_slice()
+                .expect("standard layout");
+            let xt = &mut xt[..n];
+            for k in 0..n {
+                xt[k] = th[k] + step * s[k] * b[k];
+            }
+        }
+        if !residual {
+            return 0.0;
+        }
+        // Σ (y − Φx)², b as scratch for Φx.
+        b.fill(0.0);
+        for t in 0..mask.shape()[0] {
+            let s = plane(mask.view(), t);
+            let xt = x
+                .index_axis(Axis(0), t)
+                .to_slice()
+                .expect("standard layout");
+            let xt = &xt[..n];
+            for k in 0..n {
+                b[k] += s[k] * xt[k];
+            }
+        }
+        y.iter()
+            .zip(b.iter())
+            .map(|(&yv, &bv)| ((yv - bv) as f64).powi(2))
+            .sum()
+    }
 }

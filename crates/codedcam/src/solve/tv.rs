@@ -8,6 +8,13 @@
 //!
 //! Both start their dual variables at zero on every call, as the references do. The working memory is a
 //! [`TvScratch`] the caller keeps, so repeated calls do not allocate.
+//!
+//! Each iteration is one fused sweep over the frame (row `y + 1` of `u` is made just before the duals of row
+//! `y` are updated), in 8-wide lanes: AVX2 intrinsics where the processor has them, loops the compiler
+//! vectorises otherwise. Both builds run the same IEEE operations in the same order as the plain two-pass
+//! loops, so the frames are bitwise those of the plain loops; only the f64 energy sums of Chambolle's
+//! stopping rule are summed in 8 fixed lanes instead of serially (a change of rounding, about 1e-16
+//! relative, in a quantity compared against a threshold of 2e-4).
 
 use crate::{Error, Result};
 use ndarray::{ArrayView2, ArrayViewMut2};
@@ -101,37 +108,83 @@ impl TvScratch {
         (self.h, self.w)
     }
 
-    /// The common start of both denoisers: sizes the buffers for `f`, copies `f` in, resets the two dual
-    /// buffers unless warm-starting, sets `u = f`, and returns whether the duals were reset and `(f, dual 1, dual 2, u)` as flat row-major
-    /// slices.
-    fn prepare(
-        &mut self,
-        f: &ArrayView2<'_, f32>,
-    ) -> (bool, &[f32], &mut [f32], &mut [f32], &mut [f32]) {
-        let (h, w) = f.dim();
-        self.ensure(h, w);
-        let reset = self.reset_duals();
-        let TvScratch {
-            a: fv,
-            b: d1,
-            c: d2,
-            d: u,
-            ..
-        } = self;
-        copy_in(f, fv);
-        if reset {
-            d1.iter_mut().for_each(|v| *v = 0.0);
-            d2.iter_mut().for_each(|v| *v = 0.0);
-        }
-        u.copy_from_slice(fv);
-        (reset, fv, d1, d2, u)
-    }
-
     fn ensure(&mut self, h: usize, w: usize) {
         if self.h != h || self.w != w {
             let warm = self.warm;
             *self = TvScratch::new(h, w);
             self.warm = warm;
+        }
+    }
+}
+
+/// The buffers of one denoiser call: the input frame and the output `u` as flat row-major slices (borrowed
+/// from the caller's arrays when they are contiguous, otherwise copied through the scratch), and the two
+/// dual buffers.
+struct Frame<'a> {
+    f: &'a [f32],
+    d1: &'a mut [f32],
+    d2: &'a mut [f32],
+    u: &'a mut [f32],
+    /// Whether the duals were reset for this call.
+    reset: bool,
+}
+
+impl TvScratch {
+    /// The common start of both denoisers: sizes the buffers for `f`, resets the two dual buffers unless
+    /// warm-starting, and sets `u = f`. `u` is `out` itself when `out` is contiguous.
+    /// With `lazy` (Chambolle's first sweep writes every dual and reads `f` for `u`), the duals are not
+    /// zeroed nor `u` set here.
+    fn frame<'a>(
+        &'a mut self,
+        f: &'a ArrayView2<'_, f32>,
+        out: &'a mut ArrayViewMut2<'_, f32>,
+        lazy: bool,
+    ) -> Frame<'a> {
+        let (h, w) = f.dim();
+        self.ensure(h, w);
+        let reset = self.reset_duals();
+        let TvScratch {
+            a: fcopy,
+            b: d1,
+            c: d2,
+            d: ucopy,
+            ..
+        } = self;
+        let f: &[f32] = match f.as_slice() {
+            Some(s) => s,
+            None => {
+                for (d, v) in fcopy.iter_mut().zip(f.iter()) {
+                    *d = *v;
+                }
+                fcopy
+            }
+        };
+        if reset && !lazy {
+            d1.fill(0.0);
+            d2.fill(0.0);
+        }
+        let u: &mut [f32] = match out.as_slice_mut() {
+            Some(s) => s,
+            None => ucopy,
+        };
+        if !lazy {
+            u.copy_from_slice(f);
+        }
+        Frame {
+            f,
+            d1,
+            d2,
+            u,
+            reset,
+        }
+    }
+}
+
+/// Copies `u` into `out` unless `u` is `out` itself (a contiguous `out`).
+fn finish(scratch: &TvScratch, out: &mut ArrayViewMut2<'_, f32>) {
+    if out.as_slice_mut().is_none() {
+        for (o, v) in out.iter_mut().zip(&scratch.d) {
+            *o = *v;
         }
     }
 }
@@ -151,18 +204,6 @@ fn check(f: &ArrayView2<'_, f32>, out: &ArrayViewMut2<'_, f32>, weight: f32) -> 
         ));
     }
     Ok(())
-}
-
-fn copy_in(f: &ArrayView2<'_, f32>, dst: &mut [f32]) {
-    for (d, v) in dst.iter_mut().zip(f.iter()) {
-        *d = *v;
-    }
-}
-
-fn copy_out(src: &[f32], out: &mut ArrayViewMut2<'_, f32>) {
-    for (o, v) in out.iter_mut().zip(src) {
-        *o = *v;
-    }
 }
 
 /// Iterative-clipping TV denoising of frame `f` with weight `weight` and `iterations` iterations, into `out`.
@@ -188,49 +229,13 @@ pub fn denoise_clipping(
     scratch: &mut TvScratch,
 ) -> Result<()> {
     check(&f, &out, weight)?;
-    let (h, w) = f.dim();
-    let (_, fv, zh, zv, u) = scratch.prepare(&f);
+    let w = f.dim().1;
+    let fr = scratch.frame(&f, &mut out, false);
     let clip = weight / 2.0;
-    let inv_a = 1.0 / CLIP_ALPHA;
-    // zh[y*w + x] for x < w-1 holds the horizontal dual; zv[y*w + x] for y < h-1 the vertical one.
     for _ in 0..iterations {
-        // u = f - (Dhᵀ zh + Dvᵀ zv)/2.
-        for y in 0..h {
-            let row = y * w;
-            for x in 0..w {
-                let mut dh = 0.0;
-                if x + 1 < w {
-                    dh -= zh[row + x];
-                }
-                if x > 0 {
-                    dh += zh[row + x - 1];
-                }
-                let mut dv = 0.0;
-                if y + 1 < h {
-                    dv -= zv[row + x];
-                }
-                if y > 0 {
-                    dv += zv[row - w + x];
-                }
-                u[row + x] = fv[row + x] - 0.5 * (dh + dv);
-            }
-        }
-        // z ← clip(z + D u / α, w/2).
-        for y in 0..h {
-            let row = y * w;
-            for x in 0..w.saturating_sub(1) {
-                let v = zh[row + x] + inv_a * (u[row + x + 1] - u[row + x]);
-                zh[row + x] = v.clamp(-clip, clip);
-            }
-            if y + 1 < h {
-                for x in 0..w {
-                    let v = zv[row + x] + inv_a * (u[row + w + x] - u[row + x]);
-                    zv[row + x] = v.clamp(-clip, clip);
-                }
-            }
-        }
+        kernels::clipping_sweep(fr.f, fr.d1, fr.d2, fr.u, w, clip);
     }
-    copy_out(u, &mut out);
+    finish(scratch, &mut out);
     Ok(())
 }
 
@@ -254,58 +259,790 @@ pub fn denoise_chambolle(
 ) -> Result<()> {
     check(&f, &out, weight)?;
     let (h, w) = f.dim();
-    let (reset, fv, p0, p1, u) = scratch.prepare(&f);
-    if weight == 0.0 {
-        copy_out(u, &mut out);
-        return Ok(());
-    }
-    let tau = 0.25f32;
-    let size = (h * w) as f64;
-    let mut e_init = 0f64;
-    let mut e_prev = 0f64;
-    for i in 0..iterations {
-        // u = f + d, d = -div-like term of p (as scikit-image); E = ||d||².
-        let mut e = 0f64;
-        if i > 0 || !reset {
-            for y in 0..h {
-                for x in 0..w {
-                    let k = y * w + x;
-                    let mut d = -p0[k] - p1[k];
-                    if y > 0 {
-                        d += p0[k - w];
-                    }
-                    if x > 0 {
-                        d += p1[k - 1];
-                    }
-                    u[k] = fv[k] + d;
-                    e += (d as f64) * (d as f64);
-                }
+    let lazy = weight != 0.0 && iterations > 0 && h * w > 0;
+    let fr = scratch.frame(&f, &mut out, lazy);
+    if lazy {
+        let mut u_set = false;
+        let size = (h * w) as f64;
+        let mut e_init = 0f64;
+        let mut e_prev = 0f64;
+        for i in 0..iterations {
+            // One fused sweep: u = f + d (d the divergence-like term of p, as scikit-image; E = ‖d‖²), then
+            // p ← (p − τ g)/(1 + τ/w |g|) with g the forward differences of u (zero on the last row/column).
+            let update_u = i > 0 || !fr.reset;
+            let (e, tvsum) =
+                kernels::chambolle_sweep(fr.f, fr.d1, fr.d2, fr.u, w, weight, update_u);
+            u_set |= update_u;
+            let e = (e + weight as f64 * tvsum) / size;
+            if i == 0 {
+                e_init = e;
+                e_prev = e;
+            } else if (e_prev - e).abs() < CHAMBOLLE_EPS as f64 * e_init {
+                break;
+            } else {
+                e_prev = e;
             }
         }
-        // g = forward differences of u (zero on the last row / column); p ← (p − τ g)/(1 + τ/w |g|).
-        let mut tvsum = 0f64;
+        if !u_set {
+            fr.u.copy_from_slice(fr.f);
+        }
+    }
+    finish(scratch, &mut out);
+    Ok(())
+}
+
+/// The fused row loops of the two denoisers, in lanes the compiler vectorises: compiled once for the
+/// baseline target and once with AVX2 + FMA, chosen at run time ([`crate::cpu::Features`]); the environment
+/// variable `CODEDCAM_KERNEL=portable` forces the baseline build. Neither build contracts a multiply and an
+/// add into one FMA, and the sums run in the same fixed lanes in both, so both give bitwise the same result.
+pub(crate) mod kernels {
+    use crate::cpu::{Features, Kernel};
+    use std::sync::OnceLock;
+
+    /// The lanes of the f64 energy sums (fixed, so that every build and thread count sums alike).
+    pub(crate) const LANES: usize = 8;
+
+    /// The step of Chambolle's projection in 2D.
+    pub(crate) const TAU: f32 = 0.25;
+
+    /// Whether the AVX2 + FMA build runs (detected once).
+    pub(crate) fn simd() -> bool {
+        static SIMD: OnceLock<bool> = OnceLock::new();
+        *SIMD.get_or_init(|| {
+            Features::get().avx2_fma && !matches!(Kernel::from_env(), Ok(Some(Kernel::Portable)))
+        })
+    }
+
+    /// Sums the lanes in a fixed order.
+    #[inline(always)]
+    pub(crate) fn lane_sum(acc: &[f64; LANES]) -> f64 {
+        acc.iter().sum()
+    }
+
+    /// `u = f + d` on one row, `d = −p0 − p1 + p0(row above) + p1(left)` (the terms that fall outside the
+    /// frame left out); adds `d²` to `acc`.
+    #[inline(always)]
+    fn chambolle_u_row<const SIMD: bool, const UP: bool>(
+        f: &[f32],
+        p0: &[f32],
+        p1: &[f32],
+        p0_up: &[f32],
+        u: &mut [f32],
+        acc: &mut [f64; LANES],
+    ) {
+        let w = u.len();
+        let (f, p0, p1) = (&f[..w], &p0[..w], &p1[..w]);
+        let p0_up = if UP { &p0_up[..w] } else { p0_up };
+        let term = |x: usize, left: bool| {
+            let mut d = -p0[x] - p1[x];
+            if UP {
+                d += p0_up[x];
+            }
+            if left {
+                d += p1[x - 1];
+            }
+            d
+        };
+        let d = term(0, false);
+        u[0] = f[0] + d;
+        acc[0] += (d as f64) * (d as f64);
+        #[allow(unused_mut)]
+        let mut x = 1;
+        #[cfg(target_arch = "x86_64")]
+        if SIMD {
+            // SAFETY: `SIMD` is set only in the build that runs on processors with AVX2 and FMA.
+            x = unsafe { avx2::chambolle_u_chunks::<UP>(f, p0, p1, p0_up, u, acc) };
+        }
+        while x + LANES <= w {
+            for (j, a) in acc.iter_mut().enumerate() {
+                let d = term(x + j, true);
+                u[x + j] = f[x + j] + d;
+                *a += (d as f64) * (d as f64);
+            }
+            x += LANES;
+        }
+        for (j, xx) in (x..w).enumerate() {
+            let d = term(xx, true);
+            u[xx] = f[xx] + d;
+            acc[j] += (d as f64) * (d as f64);
+        }
+    }
+
+    /// Chambolle's dual update on one row from `u` (this row) and `u_dn` (the next one, unless `DOWN` is
+    /// false: the last row); adds `|g|` to `acc`. `FRESH`: the duals are taken as zero (not read).
+    #[inline(always)]
+    fn chambolle_p_row<const SIMD: bool, const DOWN: bool, const FRESH: bool>(
+        u: &[f32],
+        u_dn: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        weight: f32,
+        acc: &mut [f64; LANES],
+    ) {
+        let w = u.len();
+        let (p0, p1) = (&mut p0[..w], &mut p1[..w]);
+        let u_dn = if DOWN { &u_dn[..w] } else { u_dn };
+        #[allow(unused_mut)]
+        let mut x = 0;
+        #[cfg(target_arch = "x86_64")]
+        if SIMD {
+            // SAFETY: `SIMD` is set only in the build that runs on processors with AVX2 and FMA.
+            x = unsafe { avx2::chambolle_p_chunks::<DOWN, FRESH>(u, u_dn, p0, p1, weight, acc) };
+        }
+        let mut update = |x: usize, g1: f32| -> f64 {
+            let g0 = if DOWN { u_dn[x] - u[x] } else { 0.0 };
+            let nrm = (g0 * g0 + g1 * g1).sqrt();
+            let den = 1.0 + nrm * TAU / weight;
+            let (a, b) = if FRESH { (0.0, 0.0) } else { (p0[x], p1[x]) };
+            p0[x] = (a - TAU * g0) / den;
+            p1[x] = (b - TAU * g1) / den;
+            nrm as f64
+        };
+        while x + LANES < w {
+            for (j, a) in acc.iter_mut().enumerate() {
+                let k = x + j;
+                *a += update(k, u[k + 1] - u[k]);
+            }
+            x += LANES;
+        }
+        for (j, k) in (x..w).enumerate() {
+            let g1 = if k + 1 < w { u[k + 1] - u[k] } else { 0.0 };
+            acc[j] += update(k, g1);
+        }
+    }
+
+    /// The 8-wide chunks of the Chambolle row loops in AVX2 intrinsics: the same IEEE operations, in the
+    /// same order, on the same lanes as the scalar loops (no FMA contraction), so bitwise the same results.
+    #[cfg(target_arch = "x86_64")]
+    mod avx2 {
+        use super::{LANES, TAU};
+        use std::arch::x86_64::*;
+
+        /// The chunks `x = 1, 9, …` (while `x + 8 ≤ w`) of [`super::chambolle_u_row`]; returns the first
+        /// `x` not done.
+        ///
+        /// # Safety
+        ///
+        /// The processor must have AVX2 and FMA.
+        #[target_feature(enable = "avx2,fma")]
+        #[allow(unused_unsafe)]
+        pub(super) unsafe fn chambolle_u_chunks<const UP: bool>(
+            f: &[f32],
+            p0: &[f32],
+            p1: &[f32],
+            p0_up: &[f32],
+            u: &mut [f32],
+            acc: &mut [f64; LANES],
+        ) -> usize {
+            let w = u.len();
+            assert!(f.len() >= w && p0.len() >= w && p1.len() >= w && (!UP || p0_up.len() >= w));
+            let mut x = 1;
+            // SAFETY: every load and store below reads or writes 8 values at x or x − 1 with x ≥ 1 and
+            // x + 8 ≤ w, within the slices (checked above).
+            unsafe {
+                let sign = _mm256_set1_ps(-0.0);
+                let mut lo = _mm256_loadu_pd(acc.as_ptr());
+                let mut hi = _mm256_loadu_pd(acc.as_ptr().add(4));
+                while x + LANES <= w {
+                    let a = _mm256_loadu_ps(p0.as_ptr().add(x));
+                    let b = _mm256_loadu_ps(p1.as_ptr().add(x));
+                    let mut d = _mm256_sub_ps(_mm256_xor_ps(a, sign), b);
+                    if UP {
+                        d = _mm256_add_ps(d, _mm256_loadu_ps(p0_up.as_ptr().add(x)));
+                    }
+                    d = _mm256_add_ps(d, _mm256_loadu_ps(p1.as_ptr().add(x - 1)));
+                    let fv = _mm256_loadu_ps(f.as_ptr().add(x));
+                    _mm256_storeu_ps(u.as_mut_ptr().add(x), _mm256_add_ps(fv, d));
+                    let dl = _mm256_cvtps_pd(_mm256_castps256_ps128(d));
+                    let dh = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(d));
+                    lo = _mm256_add_pd(lo, _mm256_mul_pd(dl, dl));
+                    hi = _mm256_add_pd(hi, _mm256_mul_pd(dh, dh));
+                    x += LANES;
+                }
+                _mm256_storeu_pd(acc.as_mut_ptr(), lo);
+                _mm256_storeu_pd(acc.as_mut_ptr().add(4), hi);
+            }
+            x
+        }
+
+        /// The chunks `x = 0, 8, …` (while `x + 8 < w`) of [`super::chambolle_p_row`]; returns the first
+        /// `x` not done.
+        ///
+        /// # Safety
+        ///
+        /// The processor must have AVX2 and FMA.
+        #[target_feature(enable = "avx2,fma")]
+        #[allow(unused_unsafe)]
+        pub(super) unsafe fn chambolle_p_chunks<const DOWN: bool, const FRESH: bool>(
+            u: &[f32],
+            u_dn: &[f32],
+            p0: &mut [f32],
+            p1: &mut [f32],
+            weight: f32,
+            acc: &mut [f64; LANES],
+        ) -> usize {
+            let w = u.len();
+            assert!(p0.len() >= w && p1.len() >= w && (!DOWN || u_dn.len() >= w));
+            let mut x = 0;
+            // SAFETY: every load and store below touches 8 values at x or x + 1 with x + 8 < w, within
+            // the slices (checked above).
+            unsafe {
+                let one = _mm256_set1_ps(1.0);
+                let tau = _mm256_set1_ps(TAU);
+                let wv = _mm256_set1_ps(weight);
+                let mut lo = _mm256_loadu_pd(acc.as_ptr());
+                let mut hi = _mm256_loadu_pd(acc.as_ptr().add(4));
+                while x + LANES < w {
+                    let uc = _mm256_loadu_ps(u.as_ptr().add(x));
+                    let g1 = _mm256_sub_ps(_mm256_loadu_ps(u.as_ptr().add(x + 1)), uc);
+                    let g0 = if DOWN {
+                        _mm256_sub_ps(_mm256_loadu_ps(u_dn.as_ptr().add(x)), uc)
+                    } else {
+                        _mm256_setzero_ps()
+                    };
+                    let nrm =
+                        _mm256_sqrt_ps(_mm256_add_ps(_mm256_mul_ps(g0, g0), _mm256_mul_ps(g1, g1)));
+                    let den = _mm256_add_ps(one, _mm256_div_ps(_mm256_mul_ps(nrm, tau), wv));
+                    let (a, b) = if FRESH {
+                        (_mm256_setzero_ps(), _mm256_setzero_ps())
+                    } else {
+                        (
+                            _mm256_loadu_ps(p0.as_ptr().add(x)),
+                            _mm256_loadu_ps(p1.as_ptr().add(x)),
+                        )
+                    };
+                    let a = _mm256_div_ps(_mm256_sub_ps(a, _mm256_mul_ps(tau, g0)), den);
+                    let b = _mm256_div_ps(_mm256_sub_ps(b, _mm256_mul_ps(tau, g1)), den);
+                    _mm256_storeu_ps(p0.as_mut_ptr().add(x), a);
+                    _mm256_storeu_ps(p1.as_mut_ptr().add(x), b);
+                    lo = _mm256_add_pd(lo, _mm256_cvtps_pd(_mm256_castps256_ps128(nrm)));
+                    hi = _mm256_add_pd(hi, _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(nrm)));
+                    x += LANES;
+                }
+                _mm256_storeu_pd(acc.as_mut_ptr(), lo);
+                _mm256_storeu_pd(acc.as_mut_ptr().add(4), hi);
+            }
+            x
+        }
+    }
+
+    /// One Chambolle iteration over the frame, row by row: row `y + 1` of `u` is made (from the duals
+    /// before this iteration's update) just before the duals of row `y` are updated, so the frame is read
+    /// once. Returns `(Σ d², Σ |g|)`.
+    #[inline(always)]
+    fn chambolle_sweep_body<const SIMD: bool>(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        update_u: bool,
+    ) -> (f64, f64) {
+        let h = u.len() / w;
+        let mut ea = [0f64; LANES];
+        let mut ta = [0f64; LANES];
+        if !update_u {
+            // The first iteration from zero duals: u = f, so the duals come from f (u is not touched);
+            // the duals are written, not read, and Σ d² is 0.
+            for y in 0..h {
+                let (r, n) = (y * w, (y + 1) * w);
+                if y + 1 < h {
+                    let (cur, dn) = (&f[r..n], &f[n..n + w]);
+                    chambolle_p_row::<SIMD, true, true>(
+                        cur,
+                        dn,
+                        &mut p0[r..],
+                        &mut p1[r..],
+                        weight,
+                        &mut ta,
+                    );
+                } else {
+                    let cur = &f[r..n];
+                    chambolle_p_row::<SIMD, false, true>(
+                        cur,
+                        &[],
+                        &mut p0[r..],
+                        &mut p1[r..],
+                        weight,
+                        &mut ta,
+                    );
+                }
+            }
+            return (0.0, lane_sum(&ta));
+        }
+        chambolle_u_row::<SIMD, false>(f, p0, p1, &[], &mut u[..w], &mut ea);
+        for y in 0..h {
+            let r = y * w;
+            if y + 1 < h {
+                let n = r + w;
+                chambolle_u_row::<SIMD, true>(
+                    &f[n..],
+                    &p0[n..],
+                    &p1[n..],
+                    &p0[r..n],
+                    &mut u[n..n + w],
+                    &mut ea,
+                );
+                let (cur, dn) = u[r..r + 2 * w].split_at(w);
+                chambolle_p_row::<SIMD, true, false>(
+                    cur,
+                    dn,
+                    &mut p0[r..],
+                    &mut p1[r..],
+                    weight,
+                    &mut ta,
+                );
+            } else {
+                let cur = &u[r..r + w];
+                chambolle_p_row::<SIMD, false, false>(
+                    cur,
+                    &[],
+                    &mut p0[r..],
+                    &mut p1[r..],
+                    weight,
+                    &mut ta,
+                );
+            }
+        }
+        (lane_sum(&ea), lane_sum(&ta))
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn chambolle_sweep_avx2(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        update_u: bool,
+    ) -> (f64, f64) {
+        chambolle_sweep_body::<true>(f, p0, p1, u, w, weight, update_u)
+    }
+
+    /// One iteration of Chambolle's 2D projection on a `(len / w, w)` frame (see
+    /// [`super::denoise_chambolle`]), on the fastest build this processor runs. `update_u` false: the first
+    /// iteration from zero duals, where `u = f`: the duals are written without being read, `u` is left
+    /// alone.
+    pub(crate) fn chambolle_sweep(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        update_u: bool,
+    ) -> (f64, f64) {
+        chambolle_sweep_on(simd(), f, p0, p1, u, w, weight, update_u)
+    }
+
+    /// [`chambolle_sweep`] on the AVX2 build (`simd`, where the processor has it) or the baseline one.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn chambolle_sweep_on(
+        simd: bool,
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        update_u: bool,
+    ) -> (f64, f64) {
+        if u.is_empty() || w == 0 {
+            return (0.0, 0.0);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if simd && Features::get().avx2_fma {
+            // SAFETY: the processor has AVX2 and FMA (checked just above).
+            return unsafe { chambolle_sweep_avx2(f, p0, p1, u, w, weight, update_u) };
+        }
+        let _ = simd;
+        chambolle_sweep_body::<false>(f, p0, p1, u, w, weight, update_u)
+    }
+
+    /// `u = f − (D_hᵀ z_h + D_vᵀ z_v)/2` on one row (`zv_up`: the vertical duals of the row above, unless
+    /// `UP` is false: the first row; `DOWN` false: the last row, whose vertical duals are unused).
+    #[inline(always)]
+    fn clipping_u_row<const UP: bool, const DOWN: bool>(
+        f: &[f32],
+        zh: &[f32],
+        zv: &[f32],
+        zv_up: &[f32],
+        u: &mut [f32],
+    ) {
+        let w = u.len();
+        let (f, zh, zv) = (&f[..w], &zh[..w], &zv[..w]);
+        let zv_up = if UP { &zv_up[..w] } else { zv_up };
+        let dv = |x: usize| {
+            let mut dv = 0.0f32;
+            if DOWN {
+                dv -= zv[x];
+            }
+            if UP {
+                dv += zv_up[x];
+            }
+            dv
+        };
+        let dh = |x: usize, right: bool, left: bool| {
+            let mut dh = 0.0f32;
+            if right {
+                dh -= zh[x];
+            }
+            if left {
+                dh += zh[x - 1];
+            }
+            dh
+        };
+        if w == 1 {
+            u[0] = f[0] - 0.5 * (dh(0, false, false) + dv(0));
+            return;
+        }
+        u[0] = f[0] - 0.5 * (dh(0, true, false) + dv(0));
+        for x in 1..w - 1 {
+            u[x] = f[x] - 0.5 * (dh(x, true, true) + dv(x));
+        }
+        u[w - 1] = f[w - 1] - 0.5 * (dh(w - 1, false, true) + dv(w - 1));
+    }
+
+    /// `z ← clip(z + D u/α, ±clip)` on one row (`u_dn`: the next row of `u`, unless `DOWN` is false).
+    #[inline(always)]
+    fn clipping_z_row<const DOWN: bool>(
+        u: &[f32],
+        u_dn: &[f32],
+        zh: &mut [f32],
+        zv: &mut [f32],
+        clip: f32,
+    ) {
+        let w = u.len();
+        let inv_a = 1.0 / super::CLIP_ALPHA;
+        for x in 0..w.saturating_sub(1) {
+            let v = zh[x] + inv_a * (u[x + 1] - u[x]);
+            zh[x] = v.clamp(-clip, clip);
+        }
+        if DOWN {
+            let (u_dn, zv) = (&u_dn[..w], &mut zv[..w]);
+            for x in 0..w {
+                let v = zv[x] + inv_a * (u_dn[x] - u[x]);
+                zv[x] = v.clamp(-clip, clip);
+            }
+        }
+    }
+
+    /// One clipping iteration over the frame, fused like [`chambolle_sweep_body`].
+    #[inline(always)]
+    fn clipping_sweep_body(
+        f: &[f32],
+        zh: &mut [f32],
+        zv: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        clip: f32,
+    ) {
+        let h = u.len() / w;
+        if h == 1 {
+            clipping_u_row::<false, false>(f, zh, zv, &[], &mut u[..w]);
+            clipping_z_row::<false>(&u[..w], &[], zh, zv, clip);
+            return;
+        }
+        clipping_u_row::<false, true>(f, zh, zv, &[], &mut u[..w]);
+        for y in 0..h {
+            let r = y * w;
+            let n = r + w;
+            if y + 1 < h {
+                if y + 2 < h {
+                    clipping_u_row::<true, true>(
+                        &f[n..],
+                        &zh[n..],
+                        &zv[n..],
+                        &zv[r..n],
+                        &mut u[n..n + w],
+                    );
+                } else {
+                    clipping_u_row::<true, false>(
+                        &f[n..],
+                        &zh[n..],
+                        &zv[n..],
+                        &zv[r..n],
+                        &mut u[n..n + w],
+                    );
+                }
+                let (cur, dn) = u[r..r + 2 * w].split_at(w);
+                clipping_z_row::<true>(cur, dn, &mut zh[r..n], &mut zv[r..n], clip);
+            } else {
+                clipping_z_row::<false>(&u[r..n], &[], &mut zh[r..n], &mut zv[r..n], clip);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn clipping_sweep_avx2(
+        f: &[f32],
+        zh: &mut [f32],
+        zv: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        clip: f32,
+    ) {
+        clipping_sweep_body(f, zh, zv, u, w, clip)
+    }
+
+    /// One iteration of the clipping denoiser on a `(len / w, w)` frame (see [`super::denoise_clipping`]).
+    pub(crate) fn clipping_sweep(
+        f: &[f32],
+        zh: &mut [f32],
+        zv: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        clip: f32,
+    ) {
+        clipping_sweep_on(simd(), f, zh, zv, u, w, clip)
+    }
+
+    /// [`clipping_sweep`] on the AVX2 build (`simd`, where the processor has it) or the baseline one.
+    pub(crate) fn clipping_sweep_on(
+        simd: bool,
+        f: &[f32],
+        zh: &mut [f32],
+        zv: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        clip: f32,
+    ) {
+        if u.is_empty() || w == 0 {
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if simd && Features::get().avx2_fma {
+            // SAFETY: the processor has AVX2 and FMA (checked just above).
+            return unsafe { clipping_sweep_avx2(f, zh, zv, u, w, clip) };
+        }
+        let _ = simd;
+        clipping_sweep_body(f, zh, zv, u, w, clip)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::kernels::{chambolle_sweep_on, clipping_sweep_on};
+    use super::*;
+
+    /// The loops before fusion (one pass per term, serial sums), the reference of the fused kernels.
+    fn chambolle_reference(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+    ) {
+        let h = f.len() / w;
+        for y in 0..h {
+            for x in 0..w {
+                let k = y * w + x;
+                let mut d = -p0[k] - p1[k];
+                if y > 0 {
+                    d += p0[k - w];
+                }
+                if x > 0 {
+                    d += p1[k - 1];
+                }
+                u[k] = f[k] + d;
+            }
+        }
         for y in 0..h {
             for x in 0..w {
                 let k = y * w + x;
                 let g0 = if y + 1 < h { u[k + w] - u[k] } else { 0.0 };
                 let g1 = if x + 1 < w { u[k + 1] - u[k] } else { 0.0 };
                 let nrm = (g0 * g0 + g1 * g1).sqrt();
-                tvsum += nrm as f64;
-                let den = 1.0 + nrm * tau / weight;
-                p0[k] = (p0[k] - tau * g0) / den;
-                p1[k] = (p1[k] - tau * g1) / den;
+                let den = 1.0 + nrm * 0.25 / weight;
+                p0[k] = (p0[k] - 0.25 * g0) / den;
+                p1[k] = (p1[k] - 0.25 * g1) / den;
             }
         }
-        e = (e + weight as f64 * tvsum) / size;
-        if i == 0 {
-            e_init = e;
-            e_prev = e;
-        } else if (e_prev - e).abs() < CHAMBOLLE_EPS as f64 * e_init {
-            break;
-        } else {
-            e_prev = e;
+    }
+
+    fn clipping_reference(
+        f: &[f32],
+        zh: &mut [f32],
+        zv: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        clip: f32,
+    ) {
+        let h = f.len() / w;
+        let inv_a = 1.0 / CLIP_ALPHA;
+        for y in 0..h {
+            let row = y * w;
+            for x in 0..w {
+                let mut dh = 0.0;
+                if x + 1 < w {
+                    dh -= zh[row + x];
+                }
+                if x > 0 {
+                    dh += zh[row + x - 1];
+                }
+                let mut dv = 0.0;
+                if y + 1 < h {
+                    dv -= zv[row + x];
+                }
+                if y > 0 {
+                    dv += zv[row - w + x];
+                }
+                u[row + x] = f[row + x] - 0.5 * (dh + dv);
+            }
+        }
+        for y in 0..h {
+            let row = y * w;
+            for x in 0..w.saturating_sub(1) {
+                let v = zh[row + x] + inv_a * (u[row + x + 1] - u[row + x]);
+                zh[row + x] = v.clamp(-clip, clip);
+            }
+            if y + 1 < h {
+                for x in 0..w {
+                    let v = zv[row + x] + inv_a * (u[row + w + x] - u[row + x]);
+                    zv[row + x] = v.clamp(-clip, clip);
+                }
+            }
         }
     }
-    copy_out(u, &mut out);
-    Ok(())
+
+    fn frame(h: usize, w: usize, seed: u32) -> Vec<f32> {
+        (0..h * w)
+            .map(|k| {
+                let v = (k as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8;
+                (v % 1000) as f32 / 1000.0
+            })
+            .collect()
+    }
+
+    /// Odd sizes (tails of the 8-wide lanes, one row, one column) as well as a lane multiple.
+    const SIZES: [(usize, usize); 6] = [(1, 1), (1, 9), (9, 1), (5, 17), (16, 16), (13, 30)];
+
+    #[test]
+    fn fused_chambolle_sweep_equals_the_unfused_loops_on_every_build() {
+        for (h, w) in SIZES {
+            let f = frame(h, w, 1);
+            let (mut rp0, mut rp1, mut ru) = (vec![0.0; h * w], vec![0.0; h * w], f.clone());
+            let mut runs: Vec<_> = [false, true]
+                .iter()
+                .map(|&simd| (simd, vec![0.0; h * w], vec![0.0; h * w], f.clone()))
+                .collect();
+            for it in 0..4 {
+                chambolle_reference(&f, &mut rp0, &mut rp1, &mut ru, w, 0.3);
+                for (simd, p0, p1, u) in runs.iter_mut() {
+                    chambolle_sweep_on(*simd, &f, p0, p1, u, w, 0.3, true);
+                    assert_eq!(
+                        (&*p0, &*p1, &*u),
+                        (&rp0, &rp1, &ru),
+                        "{h}x{w}, iteration {it}, simd {simd}"
+                    );
+                }
+            }
+            assert!(rp0.iter().chain(&rp1).any(|&v| v != 0.0) || h * w == 1);
+        }
+    }
+
+    #[test]
+    fn first_chambolle_sweep_neither_reads_the_duals_nor_writes_u() {
+        for (h, w) in SIZES {
+            let f = frame(h, w, 5);
+            let (mut rp0, mut rp1, mut ru) = (vec![0.0; h * w], vec![0.0; h * w], f.clone());
+            chambolle_reference(&f, &mut rp0, &mut rp1, &mut ru, w, 0.3);
+            for simd in [false, true] {
+                // Duals holding garbage and u holding something else: both must be as from zero duals.
+                let (mut p0, mut p1) = (vec![f32::NAN; h * w], vec![7.0; h * w]);
+                let mut u = vec![-1.0; h * w];
+                let (e, tv) = chambolle_sweep_on(simd, &f, &mut p0, &mut p1, &mut u, w, 0.3, false);
+                assert_eq!((&p0, &p1), (&rp0, &rp1), "{h}x{w}, simd {simd}");
+                assert!(u.iter().all(|&v| v == -1.0));
+                assert_eq!(e, 0.0);
+                assert!(tv > 0.0 || h * w == 1);
+            }
+        }
+    }
+
+    #[test]
+    fn fused_chambolle_energies_are_the_serial_sums_to_rounding() {
+        let (h, w) = (13, 30);
+        let f = frame(h, w, 2);
+        let (mut p0, mut p1, mut u) = (vec![0.0; h * w], vec![0.0; h * w], f.clone());
+        chambolle_sweep_on(false, &f, &mut p0, &mut p1, &mut u, w, 0.2, true);
+        let (p0_before, p1_before) = (p0.clone(), p1.clone());
+        let (e, tv) = chambolle_sweep_on(true, &f, &mut p0, &mut p1, &mut u, w, 0.2, true);
+        let (mut re, mut rt) = (0f64, 0f64);
+        for y in 0..h {
+            for x in 0..w {
+                let k = y * w + x;
+                let mut d = -p0_before[k] - p1_before[k];
+                if y > 0 {
+                    d += p0_before[k - w];
+                }
+                if x > 0 {
+                    d += p1_before[k - 1];
+                }
+                re += (d as f64) * (d as f64);
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                let k = y * w + x;
+                let g0 = if y + 1 < h { u[k + w] - u[k] } else { 0.0 };
+                let g1 = if x + 1 < w { u[k + 1] - u[k] } else { 0.0 };
+                rt += (g0 * g0 + g1 * g1).sqrt() as f64;
+            }
+        }
+        assert!(re > 0.0 && rt > 0.0);
+        assert!((e - re).abs() <= 1e-12 * re, "{e} vs {re}");
+        assert!((tv - rt).abs() <= 1e-12 * rt, "{tv} vs {rt}");
+    }
+
+    #[test]
+    fn fused_clipping_sweep_equals_the_unfused_loops_on_every_build() {
+        for (h, w) in SIZES {
+            let f = frame(h, w, 3);
+            let (mut rzh, mut rzv, mut ru) = (vec![0.0; h * w], vec![0.0; h * w], f.clone());
+            let mut runs: Vec<_> = [false, true]
+                .iter()
+                .map(|&simd| (simd, vec![0.0; h * w], vec![0.0; h * w], f.clone()))
+                .collect();
+            for it in 0..4 {
+                clipping_reference(&f, &mut rzh, &mut rzv, &mut ru, w, 0.05);
+                for (simd, zh, zv, u) in runs.iter_mut() {
+                    clipping_sweep_on(*simd, &f, zh, zv, u, w, 0.05);
+                    assert_eq!(
+                        (&*zh, &*zv, &*u),
+                        (&rzh, &rzv, &ru),
+                        "{h}x{w}, iteration {it}, simd {simd}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn strided_frames_give_the_contiguous_result() {
+        let f = ndarray::Array2::from_shape_vec((9, 11), frame(9, 11, 4)).unwrap();
+        let ft = f.t().to_owned();
+        for chambolle in [false, true] {
+            let run = |input: ndarray::ArrayView2<f32>, out: ndarray::ArrayViewMut2<f32>| {
+                let mut s = TvScratch::new(1, 1);
+                if chambolle {
+                    denoise_chambolle(input, 0.2, 10, out, &mut s).unwrap();
+                } else {
+                    denoise_clipping(input, 0.2, 10, out, &mut s).unwrap();
+                }
+            };
+            let mut a = ndarray::Array2::zeros((9, 11));
+            run(f.view(), a.view_mut());
+            // The same frame, read through a transposed (non-contiguous) view, into a transposed output.
+            let mut b = ndarray::Array2::zeros((11, 9));
+            run(ft.t(), b.view_mut().reversed_axes());
+            assert_eq!(a, b.t());
+            assert_ne!(a, f);
+        }
+    }
 }
