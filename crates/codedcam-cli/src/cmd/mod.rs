@@ -10,6 +10,7 @@ mod eval;
 mod mask;
 mod pattern;
 mod reconstruct;
+mod reconstruct_capture;
 mod scene;
 mod simulate;
 mod study;

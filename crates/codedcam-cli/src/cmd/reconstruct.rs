@@ -78,29 +78,31 @@ impl OmpArgs {
 
 #[derive(Debug, Args)]
 pub struct ReconstructArgs {
-    /// Coded image (H, W), or a stack (N, H, W) with --index: .npy, .mat (with --var), PNG
+    /// Coded image (H, W): .npy, .mat (with --var), PNG, TIFF; or a whole capture: a stack (N, H, W) (one
+    /// image of it with --index) or a folder of coded images, each reconstructed (resumable: see
+    /// --videos-dir)
     #[arg(value_name = "CODED")]
-    coded: PathBuf,
+    pub coded: PathBuf,
     /// Variable name of the coded image inside a .mat file
     #[arg(long, value_name = "NAME")]
-    var: Option<String>,
-    /// Which coded image of an (N, H, W) stack (0-based)
+    pub var: Option<String>,
+    /// Which coded image of an (N, H, W) stack (0-based); without it, every image is reconstructed
     #[arg(long, value_name = "I")]
-    index: Option<usize>,
+    pub index: Option<usize>,
     /// Divide the coded image by this number first (e.g. 255 for a coded image stored in 8-bit grey units);
     /// the solvers expect the sum over open sub-frames of [0, 1] video
     #[arg(long, value_name = "D")]
-    coded_divide: Option<f32>,
+    pub coded_divide: Option<f32>,
     /// CODED is a raw capture: subtract the dark frame and divide by the flat field of this calibration folder
     /// (written by `codedcam calibrate`: dark.npy, flat.npy), giving sum-of-sub-frames units
     #[arg(long, value_name = "DIR", conflicts_with = "coded_divide")]
-    calibration: Option<PathBuf>,
+    pub calibration: Option<PathBuf>,
     /// Bit depth of a raw 16-bit capture with --calibration (8 to 16) [default: 8 for u8 data, 16 for u16]
     #[arg(long, value_name = "B", requires = "calibration")]
     bits: Option<u32>,
     /// Shutter mask (T, H, W): binary 0/1, or a measured real-valued mask in [0, 1]
     #[arg(long, value_name = "MASK")]
-    mask: PathBuf,
+    pub mask: PathBuf,
     /// Variable name of the mask inside a .mat file
     #[arg(long, value_name = "NAME")]
     mask_var: Option<String>,
@@ -148,16 +150,32 @@ pub struct ReconstructArgs {
     no_clip: bool,
     /// Hide the progress bar
     #[arg(long, short)]
-    quiet: bool,
-    /// Output video, (T, H, W) f32: .npy, or .tif/.tiff (a stack of T float pages)
-    #[arg(short, long, value_name = "OUT.npy")]
-    output: PathBuf,
+    pub quiet: bool,
+    /// Output video, (T, H, W) f32 (a whole capture of N images: (N*T, H, W), the videos in order): .npy,
+    /// or .tif/.tiff (a stack of float pages)
+    #[arg(
+        short,
+        long,
+        value_name = "OUT.npy",
+        required_unless_present = "videos_dir"
+    )]
+    pub output: Option<PathBuf>,
+    /// A whole capture: also (or instead of -o) write each image's video into a folder of its own,
+    /// DIR/NAME/video.npy (NAME: the image's index in a stack, its file name in a folder). The finished
+    /// images are kept in OUT.partial/ (beside -o, else beside DIR) until all are done, so an interrupted
+    /// run resumes where it stopped when run again
+    #[arg(long, value_name = "DIR")]
+    pub videos_dir: Option<PathBuf>,
     /// Also write the frames as 8-bit PNGs into this folder
     #[arg(long, value_name = "DIR")]
-    png_dir: Option<PathBuf>,
+    pub png_dir: Option<PathBuf>,
     /// Also write an animated GIF
     #[arg(long, value_name = "FILE")]
-    gif: Option<PathBuf>,
+    pub gif: Option<PathBuf>,
+    /// Testing: stop a whole capture with an error after this many newly finished images (as an
+    /// interruption would)
+    #[arg(long, value_name = "K", hide = true)]
+    pub stop_after: Option<usize>,
 }
 
 /// Loads a coded image, picking one image of an (N, H, W) stack.
@@ -173,7 +191,7 @@ fn load_coded(a: &ReconstructArgs) -> Result<ndarray::Array2<f32>> {
     })
 }
 
-fn progress_bar(quiet: bool, total: u64, what: &str) -> crate::progress::Progress {
+pub(super) fn progress_bar(quiet: bool, total: u64, what: &str) -> crate::progress::Progress {
     crate::progress::Progress::new(
         quiet,
         total,
@@ -222,9 +240,18 @@ struct Staged {
 /// Checks every output path before any work (and stages them).
 fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
     let mut outputs = codedcam_io::atomic::Outputs::new();
+    let output = match (&a.output, &a.videos_dir) {
+        (Some(o), None) => o,
+        (_, Some(_)) => bail!(
+            "--videos-dir applies to a whole capture (a stack (N, H, W) without --index, or a folder of \
+             coded images); CODED {} is one coded image",
+            a.coded.display()
+        ),
+        (None, None) => bail!("-o OUT.npy is required"),
+    };
     let npy = outputs
-        .file(&a.output)
-        .with_context(|| format!("the output -o {}", a.output.display()))?;
+        .file(output)
+        .with_context(|| format!("the output -o {}", output.display()))?;
     let png_dir = match &a.png_dir {
         Some(d) => Some(
             outputs
@@ -244,7 +271,7 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
     Ok(Staged {
         outputs,
         npy,
-        tiff: super::is_tiff(&a.output),
+        tiff: super::is_tiff(output),
         png_dir,
         gif,
     })
@@ -279,9 +306,26 @@ fn reject_ignored_flags(a: &ReconstructArgs, solver: Solver) -> Result<()> {
     Ok(())
 }
 
+/// What every reconstruction of one command shares, made once (for one coded image or a whole capture): the
+/// mask, the solver with its checked settings, the dictionary and the number of threads.
+pub(super) struct Setup {
+    pub threads: Option<usize>,
+    pub solver: Solver,
+    pub mask: codedcam::sensing::Mask,
+    pub dict: Option<codedcam::dict::Dictionary>,
+    pub options: SolverOptions,
+}
+
 pub fn run(a: ReconstructArgs) -> Result<()> {
     let threads = crate::budget::threads(a.threads)?;
     reject_ignored_flags(&a, Solver::from(a.solver))?;
+    if a.calibration.is_none() {
+        if let Some(capture) = super::reconstruct_capture::Capture::detect(&a)? {
+            let mask = input::mask(&a.mask, a.mask_var.as_deref(), "--mask")?;
+            let setup = setup(&a, mask, threads)?;
+            return super::reconstruct_capture::run(&a, capture, setup);
+        }
+    }
     let staged = stage_outputs(&a)?;
     let mask = input::mask(&a.mask, a.mask_var.as_deref(), "--mask")?;
     let (t, h, w) = mask.dim();
@@ -296,7 +340,40 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
             fmt_shape(&[t, h, w])
         );
     }
+    let Setup {
+        threads,
+        solver,
+        mask,
+        dict,
+        options,
+    } = setup(&a, mask, threads)?;
+    estimate_memory(&a, (t, h, w), dict.as_ref(), threads, 0)?;
+    if matches!(
+        solver,
+        Solver::GapTv | Solver::P2c2 | Solver::GapTv3 | Solver::Desci
+    ) {
+        warn_never_open(&mask.operator().context("--mask")?);
+    }
+    run_one(
+        &a,
+        staged,
+        threads,
+        solver,
+        &mask,
+        coded.view(),
+        dict.as_ref(),
+        &options,
+    )
+}
+
+/// Checks the solver's flags and loads what every image needs (the dictionary once).
+fn setup(
+    a: &ReconstructArgs,
+    mask: codedcam::sensing::Mask,
+    threads: Option<usize>,
+) -> Result<Setup> {
     let solver = Solver::from(a.solver);
+    let t = mask.dim().0;
     let dict = match (solver, &a.dict) {
         (Solver::Omp, Some(p)) => Some(dictfile::load(p, "--dict")?),
         (Solver::Omp, None) => {
@@ -329,13 +406,27 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         Solver::Desci => "--preset / --schedule",
         _ => "--iterations / --tv-weight",
     })?;
-    estimate_memory(&a, (t, h, w), dict.as_ref(), threads)?;
-    if matches!(
+    Ok(Setup {
+        threads,
         solver,
-        Solver::GapTv | Solver::P2c2 | Solver::GapTv3 | Solver::Desci
-    ) {
-        warn_never_open(&mask.operator().context("--mask")?);
-    }
+        mask,
+        dict,
+        options,
+    })
+}
+
+/// Runs one coded image (the command without a whole capture).
+#[allow(clippy::too_many_arguments)]
+fn run_one(
+    a: &ReconstructArgs,
+    staged: Staged,
+    threads: Option<usize>,
+    solver: Solver,
+    mask: &codedcam::sensing::Mask,
+    coded: ndarray::ArrayView2<'_, f32>,
+    dict: Option<&codedcam::dict::Dictionary>,
+    options: &SolverOptions,
+) -> Result<()> {
     let bar = progress_bar(a.quiet, 0, solver_label(solver));
     let observer = |p: SolverProgress| {
         bar.set_length(p.total as u64);
@@ -345,15 +436,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         bar.set_position(p.done as u64);
     };
     let (estimate, info) = codedcam::parallel::with_threads(threads, || {
-        method::reconstruct(
-            solver,
-            &mask,
-            coded.view(),
-            dict.as_ref(),
-            &options,
-            None,
-            Some(&observer),
-        )
+        method::reconstruct(solver, mask, coded, dict, options, None, Some(&observer))
     })
     .context("--threads")?
     .with_context(|| format!("reconstructing ({})", solver_context(solver)))?;
@@ -400,11 +483,13 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
 /// The working set of a reconstruction, checked against the memory budget before it starts: the estimate,
 /// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each), the mask's operator, the
 /// dictionary with its per-mask tables, and each thread's patch scratch.
-fn estimate_memory(
+/// `held`: bytes held on top (a whole capture's images and videos).
+pub(super) fn estimate_memory(
     a: &ReconstructArgs,
     (t, h, w): (usize, usize, usize),
     dict: Option<&codedcam::dict::Dictionary>,
     threads: Option<usize>,
+    held: u128,
 ) -> Result<()> {
     use crate::budget::bytes;
     let video = bytes(&[t, h, w], 4);
@@ -412,7 +497,7 @@ fn estimate_memory(
     let threads =
         threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |p| p.get()));
     let per_thread = bytes(&[atoms.max(1), dim.max(64)], 4 * 4) + (8 << 20);
-    let total = video * 5 + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128;
+    let total = video * 5 + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128 + held;
     crate::budget::check(
         &format!(
             "reconstructing {t} x {h} x {w} (T x H x W){}",
@@ -444,7 +529,7 @@ fn parse_schedule(s: &str) -> Result<Vec<(f32, usize)>> {
         .collect()
 }
 
-fn solver_label(s: Solver) -> &'static str {
+pub(super) fn solver_label(s: Solver) -> &'static str {
     match s {
         Solver::Omp => "OMP",
         Solver::GapTv => "GAP-TV",
@@ -457,7 +542,7 @@ fn solver_label(s: Solver) -> &'static str {
 }
 
 /// What the error context says about a failed reconstruction.
-fn solver_context(s: Solver) -> &'static str {
+pub(super) fn solver_context(s: Solver) -> &'static str {
     match s {
         Solver::ThinOut => "thin-out; the mask must be a thin-out mask",
         Solver::FlexibleVoxels => "flexible voxels; the mask must be a grid mask",
@@ -465,7 +550,7 @@ fn solver_context(s: Solver) -> &'static str {
     }
 }
 
-fn warn_never_open(op: &codedcam::sensing::CodedExposure) {
+pub(super) fn warn_never_open(op: &codedcam::sensing::CodedExposure) {
     let g = op.gram_diagonal();
     let count = g.iter().filter(|&&v| v == 0.0).count();
     if let Some(((y, x), _)) = g.indexed_iter().find(|(_, &v)| v == 0.0) {
