@@ -261,8 +261,10 @@ pub fn reconstruct(
         Scheme::Admm { eta } => eta,
         Scheme::Gap { .. } => 0.0,
     };
-    let inv_r: Array2<f32> = op.gram_diagonal().mapv(|r| {
-        let r = r + eta;
+    // In standard layout (whatever the mask's), as the fused projection reads it by rows.
+    let gram = op.gram_diagonal();
+    let inv_r = Array2::from_shape_fn((h, w), |ix| {
+        let r = gram[ix] + eta;
         if r == 0.0 {
             1.0
         } else {
