@@ -93,7 +93,9 @@ pub(crate) fn read_typed(path: &Path) -> Result<(Array, bool)> {
         ));
     }
     let text = String::from_utf8_lossy(&head[pre_len..]).into_owned();
-    // Guard against absurd shapes before npyz multiplies them.
+    // Guard against absurd shapes before npyz multiplies them, and against deep nesting, on which npyz's
+    // header parser takes time exponential in the depth (found by fuzzing: 100 '{' took minutes).
+    precheck_nesting(path, &text)?;
     precheck_shape(path, &text)?;
     let header = npyz::NpyHeader::from_reader(&head[..]).map_err(|e| {
         decoding(
@@ -296,6 +298,38 @@ fn read_up_to(f: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
         }
     }
     Ok(n)
+}
+
+/// The deepest bracket nesting a `.npy` header may have: the dictionary, a structured dtype's list of
+/// fields, a field's tuple and its shape tuple.
+const MAX_NESTING: usize = 4;
+
+/// Refuses a header whose brackets (outside quotes) nest deeper than [`MAX_NESTING`].
+fn precheck_nesting(path: &Path, text: &str) -> Result<()> {
+    let (mut depth, mut deepest, mut quote) = (0usize, 0usize, None::<char>);
+    for c in text.chars() {
+        match (quote, c) {
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), _) => {}
+            (None, '\'' | '"') => quote = Some(c),
+            (None, '(' | '[' | '{') => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            (None, ')' | ']' | '}') => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    if deepest > MAX_NESTING {
+        return Err(decoding(
+            path,
+            format!(
+                "corrupt .npy header: its brackets nest {deepest} deep (a .npy header is a dictionary of \
+                 at most {MAX_NESTING} levels)"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Finds the `'shape': (...)` tuple in the header text and checks its product against the limits, so that a

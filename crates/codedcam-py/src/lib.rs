@@ -583,6 +583,19 @@ fn reconstruct_tile(
     run_reconstruct(py, coded, mask, dictionary, solver, opts, Some(tile))
 }
 
+/// The optional file formats this extension was built with: "hdf5" (MATLAB v7.3), "ffmpeg" (video files).
+#[pyfunction]
+fn features() -> Vec<&'static str> {
+    let mut f = vec![];
+    if cfg!(feature = "hdf5") {
+        f.push("hdf5");
+    }
+    if cfg!(feature = "ffmpeg") {
+        f.push("ffmpeg");
+    }
+    f
+}
+
 /// The solver names.
 #[pyfunction]
 fn solvers() -> Vec<&'static str> {
@@ -1303,6 +1316,7 @@ fn _codedcam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(reconstruct, m)?)?;
     m.add_function(wrap_pyfunction!(reconstruct_tile, m)?)?;
     m.add_function(wrap_pyfunction!(solvers, m)?)?;
+    m.add_function(wrap_pyfunction!(features, m)?)?;
     m.add_function(wrap_pyfunction!(check_tiling, m)?)?;
     m.add_function(wrap_pyfunction!(analytic_dictionary, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_dictionary, m)?)?;

@@ -10,6 +10,7 @@ mod eval;
 mod mask;
 pub(crate) mod pattern;
 pub(crate) mod reconstruct;
+mod reconstruct_capture;
 mod report;
 mod scene;
 mod simulate;

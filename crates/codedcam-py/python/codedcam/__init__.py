@@ -76,7 +76,7 @@ __all__ = [
     "evaluate", "psnr", "ssim", "rmse",
     "load_video", "load_mask", "load_coded", "load_array", "load_dictionary",
     "save_npy", "save_dictionary", "save_png", "save_png_frames", "save_gif",
-    "study",
+    "study", "features",
 ]
 
 
@@ -167,6 +167,17 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
     return _n.simulate(video, mask=mask, shutter=shutter, frames=frames, start=start, bump=bump, patch=patch,
                        order=order, seed=seed, read_noise=read_noise, read_noise_unit=read_noise_unit,
                        photons=photons, bits=bits)
+
+
+def features() -> List[str]:
+    """The optional file formats this build reads: ``"hdf5"`` (MATLAB v7.3 ``.mat``), ``"ffmpeg"`` (video
+    files). A wheel built with ``maturin build --features hdf5`` (Debian's ``libhdf5-dev`` installed) lists
+    ``"hdf5"``; without it a v7.3 file raises ``OSError`` naming the feature.
+
+    >>> set(codedcam.features()) <= {"hdf5", "ffmpeg"}
+    True
+    """
+    return _n.features()
 
 
 # --- reconstruction -------------------------------------------------------------------------------------
