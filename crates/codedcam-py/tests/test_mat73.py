@@ -23,11 +23,12 @@ needs_hdf5 = pytest.mark.skipif(
 @pytest.mark.parametrize("kind", ["uint8", "uint16", "single", "double", "logical"])
 @pytest.mark.parametrize("compression", ["", "_deflate"])
 def test_v73_reads_as_its_v5_twin(kind, compression):
-    v73 = codedcam.load_array(FIXTURES / f"v73_{kind}{compression}.mat")
-    v5 = codedcam.load_array(FIXTURES / f"v5_{kind}.mat")
-    assert v73.dtype == v5.dtype and v73.shape == v5.shape
-    np.testing.assert_array_equal(v73, v5)
-    assert v73.size > 1
+    for var in ["frame", "video"]:
+        v73 = codedcam.load_array(FIXTURES / f"v73_{kind}{compression}.mat", var=var)
+        v5 = codedcam.load_array(FIXTURES / f"v5_{kind}.mat", var=var)
+        assert v73.dtype == v5.dtype and v73.shape == v5.shape
+        np.testing.assert_array_equal(v73, v5)
+        assert v73.size > 1
 
 
 @needs_hdf5
