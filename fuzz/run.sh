@@ -21,7 +21,7 @@ triple="$(rustc +nightly -vV | sed -n 's/^host: //p')"
 RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
 -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
 -Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cllvm-args=-simplifycfg-branch-fold-threshold=0 \
--Cllvm-args=-sanitizer-coverage-stack-depth -Ccodegen-units=1 -Cdebug-assertions -Coverflow-checks" \
+-Cllvm-args=-sanitizer-coverage-stack-depth -Cdebug-assertions -Coverflow-checks" \
   cargo +nightly build -q --release --target "$triple" --bins
 bin="target/$triple/release"
 work="$(mktemp -d)"
