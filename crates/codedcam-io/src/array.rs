@@ -506,6 +506,15 @@ impl Array {
     /// ```
     pub fn to_video(&self, scale: Scale) -> Result<Array3<f32>> {
         let p = Path::new(IN_MEMORY);
+        if let [t, h, w, 3] = *self.shape() {
+            return Err(parameter(
+                p,
+                format!(
+                    "this is a colour video ({t}, {h}, {w}, 3), not a grey (T, H, W) one; read it as colour: \
+                     --bayer PATTERN for simulate, --colour for eval (bayer= and colour= in Python)"
+                ),
+            ));
+        }
         if self.ndim() != 3 {
             return Err(rank_error(p, self.shape(), "a video", "3-D (T, H, W)"));
         }

@@ -45,36 +45,68 @@ pub fn parse_size3(s: &str) -> std::result::Result<(usize, usize, usize), String
 /// assert!(codedcam_io::inputs::load_video_spec("scene:nope", None).is_err());
 /// ```
 pub fn load_video_spec(spec: &str, var: Option<&str>) -> Result<Video> {
-    if let Some(rest) = spec.strip_prefix("scene:") {
-        let bad = |m: String| parameter(Path::new(spec), m);
-        let mut parts = rest.splitn(3, ':');
-        let name = parts.next().unwrap_or_default();
-        let kind: SceneKind = name
-            .parse()
-            .map_err(|e: codedcam::Error| bad(e.to_string()))?;
-        let (t, h, w) = match parts.next() {
-            None => SCENE_DEFAULT,
-            Some(size) => {
-                parse_size3(size).map_err(|e| bad(format!("{e}: expected scene:NAME:TxHxW")))?
-            }
-        };
-        let seed = match parts.next() {
-            None => 0,
-            Some(s) => s.parse::<u64>().map_err(|_| {
-                bad("expected scene:NAME:TxHxW:SEED with an integer seed".to_string())
-            })?,
-        };
-        // The scene and its rendering buffers, f32.
-        let bytes = [t, h, w]
-            .iter()
-            .fold(12u128, |acc, &d| acc.saturating_mul(d as u128));
-        crate::limits::check_memory(spec, &format!("rendering a {t}x{h}x{w} scene"), bytes)?;
-        return scene::render(kind, seed, t, h, w).map_err(|e| bad(e.to_string()));
+    if let Some((kind, (t, h, w), seed)) = parse_scene(spec, 1)? {
+        return scene::render(kind, seed, t, h, w)
+            .map_err(|e| parameter(Path::new(spec), e.to_string()));
     }
     let v = crate::load_video(spec, var)?;
     codedcam::video::check_unit_range("video", v.view())
         .map_err(|e| parameter(Path::new(spec), e.to_string()))?;
     Ok(v)
+}
+
+/// Loads a colour video `(T, H, W, 3)` from a file (see [`crate::colour::load_colour_video`]) or renders a
+/// built-in scene in colour, written as for [`load_video_spec`] (`scene:NAME[:TxHxW[:SEED]]`; see
+/// [`codedcam::scene::Scene::render_colour`]).
+///
+/// ```
+/// let v = codedcam_io::inputs::load_colour_video_spec("scene:mix:4x16x16:1", None).unwrap();
+/// assert_eq!(v.dim(), (4, 16, 16, 3));
+/// ```
+pub fn load_colour_video_spec(
+    spec: &str,
+    var: Option<&str>,
+) -> Result<codedcam::colour::ColourVideo> {
+    if let Some((kind, (t, h, w), seed)) = parse_scene(spec, 3)? {
+        return scene::render_colour(kind, seed, t, h, w)
+            .map_err(|e| parameter(Path::new(spec), e.to_string()));
+    }
+    crate::colour::load_colour_video(spec, var)
+}
+
+/// A built-in scene named by a spec: its kind, `(T, H, W)` and seed.
+type SceneSpec = (SceneKind, (usize, usize, usize), u64);
+
+/// The scene, size and seed of a `scene:` spec (`None` for a file), its memory checked for `channels`
+/// channels.
+fn parse_scene(spec: &str, channels: u128) -> Result<Option<SceneSpec>> {
+    let Some(rest) = spec.strip_prefix("scene:") else {
+        return Ok(None);
+    };
+    let bad = |m: String| parameter(Path::new(spec), m);
+    let mut parts = rest.splitn(3, ':');
+    let name = parts.next().unwrap_or_default();
+    let kind: SceneKind = name
+        .parse()
+        .map_err(|e: codedcam::Error| bad(e.to_string()))?;
+    let (t, h, w) = match parts.next() {
+        None => SCENE_DEFAULT,
+        Some(size) => {
+            parse_size3(size).map_err(|e| bad(format!("{e}: expected scene:NAME:TxHxW")))?
+        }
+    };
+    let seed = match parts.next() {
+        None => 0,
+        Some(s) => s
+            .parse::<u64>()
+            .map_err(|_| bad("expected scene:NAME:TxHxW:SEED with an integer seed".to_string()))?,
+    };
+    // The scene and its rendering buffers, f32.
+    let bytes = [t, h, w]
+        .iter()
+        .fold(12u128 * channels, |acc, &d| acc.saturating_mul(d as u128));
+    crate::limits::check_memory(spec, &format!("rendering a {t}x{h}x{w} scene"), bytes)?;
+    Ok(Some((kind, (t, h, w), seed)))
 }
 
 /// Loads a shutter mask `(T, H, W)`: binary when every value is 0 or 1 (or, from PNG frames, black and

@@ -40,6 +40,7 @@
 pub mod array;
 pub mod atomic;
 pub mod builtin;
+pub mod colour;
 pub mod error;
 #[cfg(feature = "ffmpeg")]
 pub mod ffmpeg;

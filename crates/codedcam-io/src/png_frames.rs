@@ -64,7 +64,66 @@ impl Frame {
     }
 }
 
+/// The decoded samples of one PNG image (palette expanded, alpha still present).
+pub(crate) struct Samples {
+    pub(crate) h: usize,
+    pub(crate) w: usize,
+    pub(crate) channels: usize,
+    sixteen: bool,
+    line: usize,
+    buf: Vec<u8>,
+}
+
+impl Samples {
+    /// Sample `c` of pixel `(y, x)`.
+    pub(crate) fn get(&self, y: usize, x: usize, c: usize) -> u16 {
+        let bps = if self.sixteen { 2 } else { 1 };
+        let i = y * self.line + (x * self.channels + c) * bps;
+        if self.sixteen {
+            u16::from_be_bytes([self.buf[i], self.buf[i + 1]])
+        } else {
+            self.buf[i] as u16
+        }
+    }
+
+    /// The largest sample value: 255 or 65535.
+    pub(crate) fn max(&self) -> f32 {
+        if self.sixteen {
+            65535.0
+        } else {
+            255.0
+        }
+    }
+}
+
 fn decode_png(path: &Path) -> Result<Frame> {
+    let px = decode_samples(path)?;
+    let (h, w, channels, sixteen) = (px.h, px.w, px.channels, px.sixteen);
+    let sample = |y: usize, x: usize, c: usize| px.get(y, x, c);
+    let frame = if channels <= 2 {
+        if sixteen {
+            Frame::Grey16(Array2::from_shape_fn((h, w), |(y, x)| sample(y, x, 0)))
+        } else {
+            Frame::Grey8(Array2::from_shape_fn((h, w), |(y, x)| {
+                sample(y, x, 0) as u8
+            }))
+        }
+    } else {
+        let max = px.max();
+        Frame::Luma(Array2::from_shape_fn((h, w), |(y, x)| {
+            let (r, g, b) = (
+                sample(y, x, 0) as f32,
+                sample(y, x, 1) as f32,
+                sample(y, x, 2) as f32,
+            );
+            (0.299 * r + 0.587 * g + 0.114 * b) / max
+        }))
+    };
+    Ok(frame)
+}
+
+/// Decodes a PNG file's samples, with the size limits of every reader.
+pub(crate) fn decode_samples(path: &Path) -> Result<Samples> {
     crate::require_regular(path)?;
     let f = File::open(path).map_err(|e| Error::io(path, "cannot open", e))?;
     let mut dec = png::Decoder::new(BufReader::new(f));
@@ -118,36 +177,14 @@ fn decode_png(path: &Path) -> Result<Frame> {
             ))
         }
     };
-    let bps = if sixteen { 2 } else { 1 };
-    let line = info.line_size;
-    let sample = |y: usize, x: usize, c: usize| -> u16 {
-        let i = y * line + (x * channels + c) * bps;
-        if sixteen {
-            u16::from_be_bytes([buf[i], buf[i + 1]])
-        } else {
-            buf[i] as u16
-        }
-    };
-    let frame = if channels <= 2 {
-        if sixteen {
-            Frame::Grey16(Array2::from_shape_fn((h, w), |(y, x)| sample(y, x, 0)))
-        } else {
-            Frame::Grey8(Array2::from_shape_fn((h, w), |(y, x)| {
-                sample(y, x, 0) as u8
-            }))
-        }
-    } else {
-        let max = if sixteen { 65535.0f32 } else { 255.0 };
-        Frame::Luma(Array2::from_shape_fn((h, w), |(y, x)| {
-            let (r, g, b) = (
-                sample(y, x, 0) as f32,
-                sample(y, x, 1) as f32,
-                sample(y, x, 2) as f32,
-            );
-            (0.299 * r + 0.587 * g + 0.114 * b) / max
-        }))
-    };
-    Ok(frame)
+    Ok(Samples {
+        h,
+        w,
+        channels,
+        sixteen,
+        line: info.line_size,
+        buf,
+    })
 }
 
 /// Reads one PNG image as a 2-D array `(H, W)` (see the module docs for types and colour handling).

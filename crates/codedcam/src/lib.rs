@@ -13,6 +13,7 @@
 //! * [`baseline`]: the comparison baselines (thin-out, flexible voxels, P2C2);
 //! * [`shutter`]: the paper's six sampling functions and the hardware-constraint checker;
 //! * [`sensing`]: the coded-exposure operator (Eq. 1), sensor noise and the ADC;
+//! * [`colour`]: the Bayer colour filter array, colour capture, demosaicking and colour reconstruction;
 //! * [`experiment`]: the paper's studies as data (configurations, cells, rows, tables);
 //! * [`dict`]: dictionaries (analytic DCT, Haar, random; K-SVD training) and training-patch sampling;
 //! * [`sparse`]: orthogonal matching pursuit (plain Cholesky OMP and Batch-OMP);
@@ -28,6 +29,7 @@
 //!
 
 pub mod baseline;
+pub mod colour;
 pub mod cpu;
 pub mod dict;
 pub mod error;

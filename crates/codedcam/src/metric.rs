@@ -715,6 +715,78 @@ pub fn evaluate(truth: ArrayView3<'_, f32>, est: ArrayView3<'_, f32>) -> Result<
     })
 }
 
+/// Measures an estimated colour video against the ground truth, both `(T, H, W, 3)`, as [`evaluate`] does a
+/// grey one: the per-frame MSE (so PSNR and RMSE) is taken over all three channels together, and the
+/// per-frame SSIM is the mean of the three channels' SSIM. The RMSE is normalised by the range of the whole
+/// colour truth.
+///
+/// ```
+/// use ndarray::Array4;
+/// let truth = Array4::from_shape_fn((2, 16, 16, 3), |(t, y, x, c)| ((t + y * x + c) % 9) as f32 / 8.0);
+/// let est = truth.mapv(|v| (v + 0.02).min(1.0));
+/// let r = codedcam::metric::evaluate_colour(truth.view(), est.view()).unwrap();
+/// assert!(r.psnr > 30.0 && r.ssim < 1.0 && r.per_frame.len() == 2);
+/// ```
+pub fn evaluate_colour(
+    truth: ndarray::ArrayView4<'_, f32>,
+    est: ndarray::ArrayView4<'_, f32>,
+) -> Result<EvalReport> {
+    check_pair(&truth, &est)?;
+    let (t, h, w, c) = truth.dim();
+    if c != 3 {
+        return Err(Error::shape(
+            "colour video",
+            "(T, H, W, 3)",
+            fmt_shape(truth.shape()),
+        ));
+    }
+    check_ssim_size(h, w)?;
+    let range = truth_range(&truth)?;
+    let per: Vec<(f64, f64)> = (0..t * 3)
+        .into_par_iter()
+        .map_init(
+            || SsimScratch::new(w),
+            |scratch, k| {
+                let (f, ch) = (k / 3, k % 3);
+                let a = truth.index_axis(Axis(0), f);
+                let b = est.index_axis(Axis(0), f);
+                let (a, b) = (a.index_axis(Axis(2), ch), b.index_axis(Axis(2), ch));
+                let (a, b) = (a.to_owned(), b.to_owned());
+                (
+                    mse_unchecked(a.view(), b.view()),
+                    ssim_unchecked(scratch, a.view(), b.view()),
+                )
+            },
+        )
+        .collect();
+    let mses: Vec<f64> = per
+        .chunks(3)
+        .map(|p| p.iter().map(|q| q.0).sum::<f64>() / 3.0)
+        .collect();
+    let ssims: Vec<f64> = per
+        .chunks(3)
+        .map(|p| p.iter().map(|q| q.1).sum::<f64>() / 3.0)
+        .collect();
+    let p = psnr_report(&mses);
+    let r = rmse_report(&mses, range);
+    let per_frame = (0..t)
+        .map(|k| FrameMetrics {
+            frame: k,
+            psnr: p.per_frame[k],
+            ssim: ssims[k],
+            rmse: r.per_frame[k],
+        })
+        .collect();
+    Ok(EvalReport {
+        psnr: p.mean,
+        ssim: mean(&ssims),
+        rmse: r.mean,
+        psnr_volume: p.volume,
+        rmse_volume: r.volume,
+        per_frame,
+    })
+}
+
 fn finite_or_null<S: Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
     if v.is_finite() {
         s.serialize_f64(*v)

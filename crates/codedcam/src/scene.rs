@@ -193,6 +193,42 @@ impl Texture {
         }
         v
     }
+
+    /// A colour offset in `[-0.5, 0.5)³` drawn from the texture's seed (no random draws, so the grey
+    /// content of a scene is the same whether it is rendered grey or in colour).
+    fn colour_offset(&self, salt: i64) -> [f64; 3] {
+        [0, 1, 2].map(|c| hash(self.seed ^ 0xC0_10_0E, salt, c) - 0.5)
+    }
+
+    /// The colour of the texture: its grey value (the luminance) plus a chroma made of a constant tint, two
+    /// low-frequency opponent-colour noise fields (red-blue and green-magenta), and a colour of its own for
+    /// each edge and disc, so colour changes both smoothly and sharply across the image.
+    fn eval_rgb(&self, x: f64, y: f64) -> [f64; 3] {
+        let v = self.eval(x, y);
+        let tint = self.colour_offset(-1);
+        let f = 0.006 + 0.012 * hash(self.seed ^ 0xC0_10_0E, -2, 0);
+        let sat = 0.6 + 0.5 * hash(self.seed ^ 0xC0_10_0E, -3, 0);
+        let c1 = value_noise(self.seed ^ 0xC0_10_1E, x * f, y * f);
+        let c2 = value_noise(self.seed ^ 0xC0_10_2E, x * f, y * f);
+        let mut rgb = [0, 1, 2].map(|c| {
+            v + 0.3 * tint[c] + sat * (c1 * [0.5, 0.0, -0.5][c] + c2 * [-0.25, 0.5, -0.25][c])
+        });
+        for (i, &(nx, ny, off, _)) in self.edges.iter().enumerate() {
+            let e = self.colour_offset(i as i64);
+            let a = step(nx * x + ny * y - off) - 0.5;
+            for c in 0..3 {
+                rgb[c] += 0.3 * e[c] * a;
+            }
+        }
+        for (i, &(cx, cy, r, _)) in self.discs.iter().enumerate() {
+            let e = self.colour_offset(100 + i as i64);
+            let a = step(r - ((x - cx).powi(2) + (y - cy).powi(2)).sqrt());
+            for c in 0..3 {
+                rgb[c] += 0.5 * e[c] * a;
+            }
+        }
+        rgb
+    }
 }
 
 /// A textured foreground object moving in a straight line.
@@ -299,7 +335,14 @@ impl Scene {
         self.kind
     }
 
-    fn sample(&self, t: f64, x: f64, y: f64, cx: f64, cy: f64, size: f64) -> f64 {
+    fn sample<const N: usize>(
+        &self,
+        t: f64,
+        (x, y): (f64, f64),
+        (cx, cy): (f64, f64),
+        size: f64,
+        eval: &impl Fn(&Texture, f64, f64) -> [f64; N],
+    ) -> [f64; N] {
         // Foreground objects, front to back.
         for s in &self.sprites {
             let px = s.start.0 * 2.0 * cx + s.velocity.0 * t;
@@ -313,17 +356,26 @@ impl Scene {
             };
             let alpha = step(inside);
             if alpha > 0.0 {
-                let fg = s.texture.eval(dx, dy);
+                let fg = eval(&s.texture, dx, dy);
                 if alpha >= 1.0 {
                     return fg;
                 }
-                return alpha * fg + (1.0 - alpha) * self.background_at(t, x, y, cx, cy);
+                let bg = self.background_at(t, x, y, cx, cy, eval);
+                return std::array::from_fn(|c| alpha * fg[c] + (1.0 - alpha) * bg[c]);
             }
         }
-        self.background_at(t, x, y, cx, cy)
+        self.background_at(t, x, y, cx, cy, eval)
     }
 
-    fn background_at(&self, t: f64, x: f64, y: f64, cx: f64, cy: f64) -> f64 {
+    fn background_at<const N: usize>(
+        &self,
+        t: f64,
+        x: f64,
+        y: f64,
+        cx: f64,
+        cy: f64,
+        eval: &impl Fn(&Texture, f64, f64) -> [f64; N],
+    ) -> [f64; N] {
         let (vx, vy, omega, zoom) = self.motion;
         // Inverse motion: where this pixel's content was at time 0.
         let (mut u, mut v) = (x - cx, y - cy);
@@ -337,7 +389,7 @@ impl Scene {
             u += a * (f * v + rate * t).sin();
             v += a * (f * u * 1.3 - rate * t * 0.7).sin();
         }
-        self.background.eval(u, v)
+        eval(&self.background, u, v)
     }
 
     /// Renders `frames` sub-frames of `height × width`, values clamped to `[0, 1]` (the textures are designed to
@@ -348,22 +400,75 @@ impl Scene {
     /// assert_eq!(v.dim(), (3, 20, 24));
     /// ```
     pub fn render(&self, frames: usize, height: usize, width: usize) -> Video {
-        let (cx, cy) = (width as f64 / 2.0, height as f64 / 2.0);
-        let size = height.min(width) as f64;
         let mut out = Array3::<f32>::zeros((frames, height, width));
         out.outer_iter_mut()
             .into_par_iter()
             .enumerate()
             .for_each(|(t, mut frame)| {
                 for ((y, x), p) in frame.indexed_iter_mut() {
-                    let mut acc = 0.0;
-                    for (oy, ox) in [(0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75)] {
-                        acc += self.sample(t as f64, x as f64 + ox, y as f64 + oy, cx, cy, size);
-                    }
-                    *p = (acc / 4.0).clamp(0.0, 1.0) as f32;
+                    *p = self.pixel(t, y, x, (height, width), &|tex, u, v| [tex.eval(u, v)])[0];
                 }
             });
         out
+    }
+
+    /// Renders the scene in colour, `(T, H, W, 3)` (red, green, blue), values clamped to `[0, 1]`: the
+    /// same motion and layout as [`Scene::render`], each texture's grey value becoming its luminance with a
+    /// chroma of its own (smooth opponent-colour fields and a colour per edge and disc).
+    ///
+    /// ```
+    /// let v = codedcam::scene::Scene::new(codedcam::scene::SceneKind::Mix, 2).render_colour(3, 20, 24);
+    /// assert_eq!(v.dim(), (3, 20, 24, 3));
+    /// assert!(v.iter().all(|&p| (0.0..=1.0).contains(&p)));
+    /// ```
+    pub fn render_colour(
+        &self,
+        frames: usize,
+        height: usize,
+        width: usize,
+    ) -> ndarray::Array4<f32> {
+        let mut out = ndarray::Array4::<f32>::zeros((frames, height, width, 3));
+        out.outer_iter_mut()
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(t, mut frame)| {
+                for y in 0..height {
+                    for x in 0..width {
+                        let rgb = self.pixel(t, y, x, (height, width), &Texture::eval_rgb);
+                        for (c, v) in rgb.into_iter().enumerate() {
+                            frame[[y, x, c]] = v;
+                        }
+                    }
+                }
+            });
+        out
+    }
+
+    /// One pixel of sub-frame `t`: the mean of 2 × 2 sub-pixel samples, clamped to `[0, 1]`.
+    fn pixel<const N: usize>(
+        &self,
+        t: usize,
+        y: usize,
+        x: usize,
+        (height, width): (usize, usize),
+        eval: &impl Fn(&Texture, f64, f64) -> [f64; N],
+    ) -> [f32; N] {
+        let (cx, cy) = (width as f64 / 2.0, height as f64 / 2.0);
+        let size = height.min(width) as f64;
+        let mut acc = [0.0; N];
+        for (oy, ox) in [(0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75)] {
+            let s = self.sample(
+                t as f64,
+                (x as f64 + ox, y as f64 + oy),
+                (cx, cy),
+                size,
+                eval,
+            );
+            for c in 0..N {
+                acc[c] += s[c];
+            }
+        }
+        acc.map(|a| (a / 4.0).clamp(0.0, 1.0) as f32)
     }
 }
 
@@ -381,14 +486,43 @@ pub fn render(
     height: usize,
     width: usize,
 ) -> Result<Video> {
+    check_size(frames, height, width, 1)?;
+    Ok(Scene::new(kind, seed).render(frames, height, width))
+}
+
+/// Renders the built-in scene `kind` with `seed` in colour, `(T, H, W, 3)`: a shorthand for
+/// `Scene::new(kind, seed).render_colour(...)`, with the checks of [`render`].
+///
+/// ```
+/// let v = codedcam::scene::render_colour(codedcam::scene::SceneKind::Zoom, 0, 2, 8, 8).unwrap();
+/// assert_eq!(v.dim(), (2, 8, 8, 3));
+/// assert!(codedcam::scene::render_colour(codedcam::scene::SceneKind::Zoom, 0, 2, 0, 8).is_err());
+/// ```
+pub fn render_colour(
+    kind: SceneKind,
+    seed: u64,
+    frames: usize,
+    height: usize,
+    width: usize,
+) -> Result<ndarray::Array4<f32>> {
+    check_size(frames, height, width, 3)?;
+    Ok(Scene::new(kind, seed).render_colour(frames, height, width))
+}
+
+fn check_size(frames: usize, height: usize, width: usize, channels: usize) -> Result<()> {
     if frames == 0 || height == 0 || width == 0 {
         return Err(Error::param(
             "size",
             format!("a scene needs positive frames, height and width, got {frames} x {height} x {width}"),
         ));
     }
-    if frames.saturating_mul(height).saturating_mul(width) > 1 << 31 {
+    if frames
+        .saturating_mul(height)
+        .saturating_mul(width)
+        .saturating_mul(channels)
+        > 1 << 31
+    {
         return Err(Error::param("size", "the scene would exceed 2^31 samples"));
     }
-    Ok(Scene::new(kind, seed).render(frames, height, width))
+    Ok(())
 }

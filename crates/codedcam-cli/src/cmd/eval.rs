@@ -14,17 +14,34 @@ pub struct EvalArgs {
     /// Variable name inside .mat files (both inputs)
     #[arg(long, value_name = "NAME")]
     var: Option<String>,
+    /// Colour videos (T, H, W, 3) (.npy, folders of RGB PNG frames; scene:NAME renders in colour): PSNR and
+    /// RMSE over all three channels, SSIM per channel averaged
+    #[arg(long)]
+    colour: bool,
     /// Print one JSON object with keys psnr, ssim, rmse (means), psnr_volume, rmse_volume and per_frame
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
-    let truth = input::video(&a.truth, a.var.as_deref(), "TRUTH")?;
-    let est = input::video(&a.estimate, a.var.as_deref(), "ESTIMATE")?;
-    // SSIM's filtered moments: five f32 images per frame pair, plus the per-frame rows.
-    super::check_video_memory("comparing the videos", truth.dim(), 6)?;
-    let report = codedcam::metric::evaluate(truth.view(), est.view()).with_context(|| {
+    let report = if a.colour {
+        let load = |spec: &str, flag: &str| {
+            codedcam_io::inputs::load_colour_video_spec(spec, a.var.as_deref())
+                .with_context(|| format!("reading the colour video ({flag}, with --colour)"))
+        };
+        let (truth, est) = (load(&a.truth, "TRUTH")?, load(&a.estimate, "ESTIMATE")?);
+        let (t, h, w, _) = truth.dim();
+        // Each channel is copied out for SSIM's filtered moments: five f32 images per frame pair.
+        super::check_video_memory("comparing the colour videos", (t, h, w), 6)?;
+        codedcam::metric::evaluate_colour(truth.view(), est.view())
+    } else {
+        let truth = input::video(&a.truth, a.var.as_deref(), "TRUTH")?;
+        let est = input::video(&a.estimate, a.var.as_deref(), "ESTIMATE")?;
+        // SSIM's filtered moments: five f32 images per frame pair, plus the per-frame rows.
+        super::check_video_memory("comparing the videos", truth.dim(), 6)?;
+        codedcam::metric::evaluate(truth.view(), est.view())
+    }
+    .with_context(|| {
         format!(
             "comparing {} (ESTIMATE) with {} (TRUTH)",
             a.estimate, a.truth

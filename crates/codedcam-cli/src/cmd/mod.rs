@@ -137,6 +137,25 @@ pub(crate) fn save_video(path: &std::path::Path, video: ndarray::ArrayView3<f32>
     .with_context(|| format!("writing {}", path.display()))
 }
 
+/// Writes a colour video `(T, H, W, 3)` to `path` by its extension: `.npy`, `.gif`, or a folder of RGB PNG
+/// frames otherwise.
+pub(crate) fn save_colour_video(
+    path: &std::path::Path,
+    video: ndarray::ArrayView4<f32>,
+) -> Result<()> {
+    use anyhow::Context;
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("npy") => codedcam_io::save_npy(path, &video),
+        Some("gif") => codedcam_io::colour::write_gif(path, &[video], 8),
+        _ => codedcam_io::colour::write_frames(path, video, codedcam_io::BitDepth::Eight),
+    }
+    .with_context(|| format!("writing {}", path.display()))
+}
+
 /// Whether a path names a TIFF file (`.tif`, `.tiff`, any case).
 pub(crate) fn is_tiff(path: &std::path::Path) -> bool {
     path.extension()

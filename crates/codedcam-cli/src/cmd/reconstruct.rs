@@ -1,6 +1,7 @@
 use crate::{dictfile, input};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
+use codedcam::colour::{Bayer, ColourMethod, ColourOptions, Demosaic};
 use codedcam::solve::method::{
     self, Preset, Solver, SolverInfo, SolverOptions, SolverProgress, WarmStart,
 };
@@ -140,6 +141,20 @@ pub struct ReconstructArgs {
     /// the cost of time), e.g. 25:10,12:10,6:10
     #[arg(long, value_name = "LIST")]
     schedule: Option<String>,
+    /// CODED is a colour capture (one mosaicked plane) through this Bayer colour filter array (rggb, bggr,
+    /// grbg, gbrg): the output is a colour video (T, H, W, 3), .npy
+    #[arg(long, value_name = "PATTERN", value_parser = |s: &str| s.parse::<Bayer>())]
+    bayer: Option<Bayer>,
+    /// With --bayer: planes = each Bayer sub-lattice alone, a half-resolution coded image with its own
+    /// sub-mask (far better on colour scenes); mosaic = the solver on the whole full-resolution mosaicked plane
+    #[arg(long, value_name = "M", requires = "bayer", default_value_t = ColourMethod::default(),
+          value_parser = |s: &str| s.parse::<ColourMethod>())]
+    colour_method: ColourMethod,
+    /// With --bayer: the demosaicking of the recovered mosaicked frames: malvar (Malvar-He-Cutler
+    /// gradient-corrected linear) or bilinear
+    #[arg(long, value_name = "D", requires = "bayer", default_value_t = Demosaic::default(),
+          value_parser = |s: &str| s.parse::<Demosaic>())]
+    demosaic: Demosaic,
     /// Worker threads [default: all cores]; the result is the same for any number
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
@@ -283,6 +298,12 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
     let threads = crate::budget::threads(a.threads)?;
     reject_ignored_flags(&a, Solver::from(a.solver))?;
     let staged = stage_outputs(&a)?;
+    if a.bayer.is_some() && staged.tiff {
+        bail!(
+            "-o {}: a colour reconstruction (--bayer) is written as .npy (T, H, W, 3), not as a TIFF stack",
+            a.output.display()
+        );
+    }
     let mask = input::mask(&a.mask, a.mask_var.as_deref(), "--mask")?;
     let (t, h, w) = mask.dim();
     let coded = match &a.calibration {
@@ -329,7 +350,9 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         Solver::Desci => "--preset / --schedule",
         _ => "--iterations / --tv-weight",
     })?;
-    estimate_memory(&a, (t, h, w), dict.as_ref(), threads)?;
+    // A colour reconstruction also holds the demosaicked video and its clipped copy, 3 channels each.
+    let held = if a.bayer.is_some() { t * 3 } else { t };
+    estimate_memory(&a, (held, h, w), dict.as_ref(), threads)?;
     if matches!(
         solver,
         Solver::GapTv | Solver::P2c2 | Solver::GapTv3 | Solver::Desci
@@ -344,6 +367,37 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         }
         bar.set_position(p.done as u64);
     };
+    if let Some(bayer) = a.bayer {
+        let colour = ColourOptions {
+            bayer,
+            method: a.colour_method,
+            demosaic: a.demosaic,
+        };
+        let (estimate, infos) = codedcam::parallel::with_threads(threads, || {
+            codedcam::colour::reconstruct(
+                &colour,
+                solver,
+                &mask,
+                coded.view(),
+                dict.as_ref(),
+                &options,
+                Some(&observer),
+            )
+        })
+        .context("--threads")?
+        .with_context(|| {
+            format!(
+                "reconstructing a colour capture ({}, --bayer {bayer} --colour-method {})",
+                solver_context(solver),
+                a.colour_method
+            )
+        })?;
+        bar.finish_and_clear();
+        for info in infos {
+            report(info, a.quiet);
+        }
+        return write_colour_outputs(staged, &estimate);
+    }
     let (estimate, info) = codedcam::parallel::with_threads(threads, || {
         method::reconstruct(
             solver,
@@ -358,6 +412,12 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
     .context("--threads")?
     .with_context(|| format!("reconstructing ({})", solver_context(solver)))?;
     bar.finish_and_clear();
+    report(info, a.quiet);
+    write_outputs(staged, &estimate)
+}
+
+/// Prints what a solver reported (warnings always, timings unless `quiet`).
+fn report(info: SolverInfo, quiet: bool) {
     match info {
         SolverInfo::Omp(info) => {
             if let Some(n) = info.never_open {
@@ -367,7 +427,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
                     n.count, n.first.0, n.first.1
                 );
             }
-            if !a.quiet {
+            if !quiet {
                 eprintln!(
                     "OMP: {} patches, {:.2} atoms per patch, {:.1} s",
                     info.patches,
@@ -376,17 +436,17 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
                 );
             }
         }
-        SolverInfo::GapTv(info) if !a.quiet => eprintln!(
+        SolverInfo::GapTv(info) if !quiet => eprintln!(
             "GAP-TV: {} iterations, {:.1} s",
             info.iterations,
             info.elapsed.as_secs_f64()
         ),
-        SolverInfo::GapTv3(info) if !a.quiet => eprintln!(
+        SolverInfo::GapTv3(info) if !quiet => eprintln!(
             "GAP-TV3: {} iterations, {:.1} s",
             info.iterations,
             info.elapsed.as_secs_f64()
         ),
-        SolverInfo::Desci(warm, info) if !a.quiet => eprintln!(
+        SolverInfo::Desci(warm, info) if !quiet => eprintln!(
             "DeSCI: warm start {} iterations, low-rank {} iterations, {:.1} s",
             warm.iterations,
             info.iterations,
@@ -394,7 +454,6 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         ),
         _ => {}
     }
-    write_outputs(staged, &estimate)
 }
 
 /// The working set of a reconstruction, checked against the memory budget before it starts: the estimate,
@@ -487,6 +546,21 @@ fn write_outputs(staged: Staged, video: &Video) -> Result<()> {
     }
     if let Some(g) = &staged.gif {
         codedcam_io::save_gif(g, &[video.view()], 8).context("writing the GIF (--gif)")?;
+    }
+    staged
+        .outputs
+        .commit()
+        .context("putting the outputs in place (-o, --png-dir, --gif)")
+}
+
+fn write_colour_outputs(staged: Staged, video: &codedcam::colour::ColourVideo) -> Result<()> {
+    codedcam_io::save_npy(&staged.npy, video).context("writing the output (-o)")?;
+    if let Some(dir) = &staged.png_dir {
+        codedcam_io::colour::write_frames(dir, video.view(), codedcam_io::BitDepth::Eight)
+            .context("writing the frames (--png-dir)")?;
+    }
+    if let Some(g) = &staged.gif {
+        codedcam_io::colour::write_gif(g, &[video.view()], 8).context("writing the GIF (--gif)")?;
     }
     staged
         .outputs

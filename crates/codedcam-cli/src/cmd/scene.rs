@@ -20,6 +20,9 @@ pub struct SceneArgs {
     /// Random seed of the scene's content
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed: u64,
+    /// Render in colour, (T, H, W, 3): .npy, .gif or a folder of RGB PNG frames
+    #[arg(long)]
+    colour: bool,
     /// Output: .npy (T, H, W) f32, .tif (f32 stack), .gif, or a folder of 8-bit PNG frames
     #[arg(short, long, value_name = "OUT")]
     output: PathBuf,
@@ -31,8 +34,20 @@ pub fn run(a: SceneArgs) -> Result<()> {
     super::check_video_memory(
         "rendering the scene (--frames / --height / --width)",
         (a.frames, a.height, a.width),
-        3,
+        if a.colour { 9 } else { 3 },
     )?;
+    if a.colour {
+        if super::is_tiff(&a.output) {
+            anyhow::bail!(
+                "-o {}: a colour scene is written as .npy, .gif or PNG frames, not TIFF",
+                a.output.display()
+            );
+        }
+        let video = codedcam::scene::render_colour(a.name, a.seed, a.frames, a.height, a.width)
+            .context("--frames / --height / --width")?;
+        super::save_colour_video(&out.path, video.view())?;
+        return out.commit();
+    }
     let video = codedcam::scene::render(a.name, a.seed, a.frames, a.height, a.width)
         .context("--frames / --height / --width")?;
     super::save_video(&out.path, video.view())?;

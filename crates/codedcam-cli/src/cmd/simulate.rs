@@ -2,6 +2,7 @@ use super::mask::ShutterArgs;
 use crate::input;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
+use codedcam::colour::Bayer;
 use codedcam::sensing::{simulate, Mask, MaskSource, NoiseUnit, Sensor};
 use codedcam::shutter::ShutterKind;
 use std::path::{Path, PathBuf};
@@ -79,8 +80,13 @@ pub struct SimulateArgs {
     shutter_args: ShutterArgs,
     #[command(flatten)]
     sensor: SensorArgs,
+    /// A colour sensor: VIDEO is a colour video (T, H, W, 3) (.npy, a folder of RGB PNG frames; built-in
+    /// scenes render in colour) seen through this Bayer colour filter array (rggb, bggr, grbg, gbrg) before
+    /// the shutter; the coded image is one mosaicked plane and truth.npy is (T, H, W, 3)
+    #[arg(long, value_name = "PATTERN", value_parser = |s: &str| s.parse::<Bayer>())]
+    bayer: Option<Bayer>,
     /// Output folder; receives coded.npy (H, W) f32, mask.npy (T, H, W) u8 (f32 for a real-valued mask),
-    /// truth.npy (T, H, W) f32, coded.png (scaled by full scale) and simulate.json
+    /// truth.npy (T, H, W) f32 ((T, H, W, 3) with --bayer), coded.png (scaled by full scale) and simulate.json
     #[arg(short, long, value_name = "DIR")]
     output: PathBuf,
 }
@@ -116,6 +122,12 @@ fn stage_outputs(dir: &Path) -> Result<(codedcam_io::atomic::Outputs, Vec<PathBu
 
 pub fn run(a: SimulateArgs) -> Result<()> {
     let (outputs, paths) = stage_outputs(&a.output)?;
+    if let Some(bayer) = a.bayer {
+        run_colour(&a, bayer, &paths)?;
+        return outputs
+            .commit()
+            .with_context(|| format!("putting the outputs in place in -o {}", a.output.display()));
+    }
     let video = input::video(&a.video, a.var.as_deref(), "VIDEO")?;
     let vt = video.dim().0;
     if a.start >= vt {
@@ -154,17 +166,68 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         )
     })?;
     let frames = sim.truth.dim().0;
-    write_outputs(&paths, &sim.capture, &sim.mask, &sim.truth, &a, frames)?;
+    write_outputs(
+        &paths,
+        &sim.capture,
+        &sim.mask,
+        Truth::Grey(&sim.truth),
+        &a,
+        frames,
+    )?;
     outputs
         .commit()
         .with_context(|| format!("putting the outputs in place in -o {}", a.output.display()))
+}
+
+/// A colour capture (`--bayer`): the colour video through the colour filter array, then the shutter.
+fn run_colour(a: &SimulateArgs, bayer: Bayer, paths: &[PathBuf]) -> Result<()> {
+    let video = codedcam_io::inputs::load_colour_video_spec(&a.video, a.var.as_deref())
+        .with_context(|| format!("reading the colour video (VIDEO, with --bayer {bayer})"))?;
+    let (vt, vh, vw, _) = video.dim();
+    // The colour video and its truth copy (3 channels each), the mosaicked video, the mask, the coded image.
+    super::check_video_memory("simulating a colour capture of the video", (vt, vh, vw), 9)?;
+    let source = match &a.mask {
+        Some(p) => MaskSource::Given(input::mask(p, None, "--mask")?),
+        None => MaskSource::Shutter {
+            kind: a.shutter.expect("clap requires --shutter without --mask"),
+            bump: a.shutter_args.bump,
+            patch: Some(a.shutter_args.patch),
+            order: a.shutter_args.order,
+            seed: a.shutter_args.seed,
+        },
+    };
+    let sensor = a.sensor.sensor(a.shutter_args.seed);
+    let sim = codedcam::colour::simulate(video.view(), bayer, &source, a.frames, a.start, &sensor)
+        .with_context(|| {
+            format!(
+                "simulating a colour capture of {} (--bayer {bayer}, --frames {} --start {})",
+                a.video,
+                a.frames.map_or("(all)".to_string(), |f| f.to_string()),
+                a.start
+            )
+        })?;
+    let frames = sim.truth.dim().0;
+    write_outputs(
+        paths,
+        &sim.capture,
+        &sim.mask,
+        Truth::Colour(&sim.truth),
+        a,
+        frames,
+    )
+}
+
+/// The truth a simulation writes: grey `(T, H, W)` or colour `(T, H, W, 3)`.
+enum Truth<'a> {
+    Grey(&'a codedcam::video::Video),
+    Colour(&'a codedcam::colour::ColourVideo),
 }
 
 fn write_outputs(
     paths: &[PathBuf],
     capture: &codedcam::sensing::Capture,
     mask: &Mask,
-    truth: &codedcam::video::Video,
+    truth: Truth<'_>,
     a: &SimulateArgs,
     frames: usize,
 ) -> Result<()> {
@@ -175,7 +238,11 @@ fn write_outputs(
         Mask::Real(m) => codedcam_io::save_npy(&paths[1], m),
     }
     .with_context(|| ctx(FILES[1]))?;
-    codedcam_io::save_npy(&paths[2], truth).with_context(|| ctx(FILES[2]))?;
+    match truth {
+        Truth::Grey(v) => codedcam_io::save_npy(&paths[2], v),
+        Truth::Colour(v) => codedcam_io::save_npy(&paths[2], v),
+    }
+    .with_context(|| ctx(FILES[2]))?;
     let preview = capture
         .coded
         .mapv(|v| (v as f64 / capture.full_scale) as f32);
@@ -196,6 +263,7 @@ fn write_outputs(
         "read_noise_unit": format!("{:?}", a.sensor.read_noise_unit).to_lowercase(),
         "photons": a.sensor.photons,
         "bits": a.sensor.bits,
+        "bayer": a.bayer.map(|b| b.to_string()),
         "full_scale": capture.full_scale,
         "adc_saturated_pixels": capture.saturated,
     });
