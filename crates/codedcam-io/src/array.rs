@@ -511,7 +511,7 @@ impl Array {
                 p,
                 format!(
                     "this is a colour video ({t}, {h}, {w}, 3), not a grey (T, H, W) one; read it as colour: \
-                     --bayer PATTERN for simulate, --colour for eval (bayer= and colour= in Python)"
+                     --bayer PATTERN for simulate, --colour for eval (bayer= in Python)"
                 ),
             ));
         }

@@ -379,7 +379,7 @@ fn scene_names() -> Vec<&'static str> {
 
 /// A built-in synthetic scene (T, H, W) float32 in [0, 1] (`codedcam scene`).
 #[pyfunction]
-#[pyo3(signature = (name, frames=codedcam_io::inputs::SCENE_DEFAULT.0, height=codedcam_io::inputs::SCENE_DEFAULT.1, width=codedcam_io::inputs::SCENE_DEFAULT.2, *, seed=0))]
+#[pyo3(signature = (name, frames=codedcam_io::inputs::SCENE_DEFAULT.0, height=codedcam_io::inputs::SCENE_DEFAULT.1, width=codedcam_io::inputs::SCENE_DEFAULT.2, *, seed=0, colour=false))]
 fn render_scene(
     py: Python<'_>,
     name: &str,
@@ -387,8 +387,15 @@ fn render_scene(
     height: usize,
     width: usize,
     seed: u64,
+    colour: bool,
 ) -> PyResult<Py<PyAny>> {
     let kind: codedcam::scene::SceneKind = parse(name)?;
+    if colour {
+        let v = py
+            .detach(|| codedcam::scene::render_colour(kind, seed, frames, height, width))
+            .lib()?;
+        return Ok(v.into_pyarray(py).into_any().unbind());
+    }
     let v = py
         .detach(|| codedcam::scene::render(kind, seed, frames, height, width))
         .lib()?;
@@ -401,7 +408,7 @@ fn render_scene(
 /// Simulates a coded-exposure capture (`codedcam simulate`); returns a dict with coded (H, W) float32,
 /// mask (T, H, W), truth (T, H, W) float32, full_scale and adc_saturated_pixels.
 #[pyfunction]
-#[pyo3(signature = (video, *, mask=None, shutter=None, frames=None, start=0, bump=None, patch=codedcam::shutter::DEFAULT_PATCH, order=None, seed=0, read_noise=0.0, read_noise_unit="fullscale", photons=None, bits=None))]
+#[pyo3(signature = (video, *, mask=None, shutter=None, frames=None, start=0, bump=None, patch=codedcam::shutter::DEFAULT_PATCH, order=None, seed=0, read_noise=0.0, read_noise_unit="fullscale", photons=None, bits=None, bayer=None))]
 #[allow(clippy::too_many_arguments)]
 fn simulate(
     py: Python<'_>,
@@ -418,8 +425,9 @@ fn simulate(
     read_noise_unit: &str,
     photons: Option<f64>,
     bits: Option<u32>,
+    bayer: Option<&str>,
 ) -> PyResult<Py<PyAny>> {
-    let v = array::<f32, ndarray::Ix3>(video, "video", "(T, H, W)")?;
+    let bayer: Option<codedcam::colour::Bayer> = bayer.map(parse).transpose()?;
     let source = match (mask.filter(|m| !m.is_none()), shutter) {
         (Some(_), Some(_)) => {
             return Err(PyValueError::new_err(
@@ -441,16 +449,36 @@ fn simulate(
         }
     };
     let sensor = Sensor::simulated(read_noise, unit(read_noise_unit)?, photons, bits, seed);
-    let view = v.as_array();
-    let sim = py
-        .detach(|| codedcam::sensing::simulate(view, &source, frames, start, &sensor))
-        .lib()?;
     let d = PyDict::new(py);
-    d.set_item("coded", sim.capture.coded.into_pyarray(py))?;
-    d.set_item("mask", mask_out(py, sim.mask))?;
-    d.set_item("truth", sim.truth.into_pyarray(py))?;
-    d.set_item("full_scale", sim.capture.full_scale)?;
-    d.set_item("adc_saturated_pixels", sim.capture.saturated)?;
+    let capture = if let Some(bayer) = bayer {
+        let v = array::<f32, ndarray::Ix4>(video, "video", "(T, H, W, 3) with bayer")?;
+        let view = v.as_array();
+        let sim = py
+            .detach(|| codedcam::colour::simulate(view, bayer, &source, frames, start, &sensor))
+            .lib()?;
+        d.set_item("mask", mask_out(py, sim.mask))?;
+        d.set_item("truth", sim.truth.into_pyarray(py))?;
+        sim.capture
+    } else {
+        if let Ok(a) = video.getattr("ndim").and_then(|n| n.extract::<usize>()) {
+            if a == 4 {
+                return Err(PyValueError::new_err(
+                    "video: a colour video (T, H, W, 3) is captured through a Bayer pattern: give bayer='rggb' (or bggr, grbg, gbrg)",
+                ));
+            }
+        }
+        let v = array::<f32, ndarray::Ix3>(video, "video", "(T, H, W)")?;
+        let view = v.as_array();
+        let sim = py
+            .detach(|| codedcam::sensing::simulate(view, &source, frames, start, &sensor))
+            .lib()?;
+        d.set_item("mask", mask_out(py, sim.mask))?;
+        d.set_item("truth", sim.truth.into_pyarray(py))?;
+        sim.capture
+    };
+    d.set_item("coded", capture.coded.into_pyarray(py))?;
+    d.set_item("full_scale", capture.full_scale)?;
+    d.set_item("adc_saturated_pixels", capture.saturated)?;
     Ok(d.into_any().unbind())
 }
 
@@ -490,6 +518,7 @@ fn run_reconstruct(
     solver: &str,
     opts: SolverOptions,
     tile: Option<Tile>,
+    colour: Option<codedcam::colour::ColourOptions>,
 ) -> PyResult<Py<PyAny>> {
     let solver: Solver = parse(solver)?;
     let c = array::<f32, ndarray::Ix2>(coded, "coded", "(H, W)")?;
@@ -512,6 +541,14 @@ fn run_reconstruct(
         None
     };
     let view: ArrayView2<'_, f32> = c.as_array();
+    if let Some(colour) = colour {
+        let (video, _) = py
+            .detach(|| {
+                codedcam::colour::reconstruct(&colour, solver, &m, view, d.as_ref(), &opts, None)
+            })
+            .lib()?;
+        return Ok(video.into_pyarray(py).into_any().unbind());
+    }
     let (video, _) = py
         .detach(|| method::reconstruct(solver, &m, view, d.as_ref(), &opts, tile.as_ref(), None))
         .lib()?;
@@ -520,7 +557,7 @@ fn run_reconstruct(
 
 /// The video (T, H, W) float32 from one coded image (H, W) and its mask (`codedcam reconstruct`).
 #[pyfunction]
-#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true, temporal_weight=None, preset="fast", schedule=None))]
+#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true, temporal_weight=None, preset="fast", schedule=None, bayer=None, colour_method="planes", demosaic="malvar"))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct(
     py: Python<'_>,
@@ -539,7 +576,18 @@ fn reconstruct(
     temporal_weight: Option<f32>,
     preset: &str,
     schedule: Option<Vec<(f32, usize)>>,
+    bayer: Option<&str>,
+    colour_method: &str,
+    demosaic: &str,
 ) -> PyResult<Py<PyAny>> {
+    let colour = match bayer {
+        Some(b) => Some(codedcam::colour::ColourOptions {
+            bayer: parse(b)?,
+            method: parse(colour_method)?,
+            demosaic: parse(demosaic)?,
+        }),
+        None => None,
+    };
     let opts = SolverOptions {
         temporal_weight,
         preset: parse(preset)?,
@@ -555,7 +603,7 @@ fn reconstruct(
             clip,
         )
     };
-    run_reconstruct(py, coded, mask, dictionary, solver, opts, None)
+    run_reconstruct(py, coded, mask, dictionary, solver, opts, None, colour)
 }
 
 /// One tile of a larger coded image: `coded` (h, w) and `mask` (T, h, w) are the tile's part of the whole
@@ -580,7 +628,7 @@ fn reconstruct_tile(
 ) -> PyResult<Py<PyAny>> {
     let opts = options(sparsity, tolerance, stride, None, None, None, threads, clip);
     let tile = Tile { origin, image };
-    run_reconstruct(py, coded, mask, dictionary, solver, opts, Some(tile))
+    run_reconstruct(py, coded, mask, dictionary, solver, opts, Some(tile), None)
 }
 
 /// The solver names.
@@ -1035,6 +1083,23 @@ fn evaluate(
     to_py(py, &r)
 }
 
+/// PSNR and RMSE over all three channels and SSIM per channel averaged, of a colour estimate against the
+/// truth, both (T, H, W, 3) float32 (`codedcam eval --colour --json`); the dict of `evaluate`.
+#[pyfunction]
+fn evaluate_colour(
+    py: Python<'_>,
+    truth: &Bound<'_, PyAny>,
+    estimate: &Bound<'_, PyAny>,
+) -> PyResult<Py<PyAny>> {
+    let t = array::<f32, ndarray::Ix4>(truth, "truth", "(T, H, W, 3)")?;
+    let e = array::<f32, ndarray::Ix4>(estimate, "estimate", "(T, H, W, 3)")?;
+    let (tv, ev) = (t.as_array(), e.as_array());
+    let r = py
+        .detach(|| codedcam::metric::evaluate_colour(tv, ev))
+        .lib()?;
+    to_py(py, &r)
+}
+
 /// Mean per-frame PSNR (dB, peak 1).
 #[pyfunction]
 fn psnr(py: Python<'_>, truth: &Bound<'_, PyAny>, estimate: &Bound<'_, PyAny>) -> PyResult<f64> {
@@ -1258,6 +1323,7 @@ fn _codedcam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(train_patches, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_colour, m)?)?;
     m.add_function(wrap_pyfunction!(psnr, m)?)?;
     m.add_function(wrap_pyfunction!(ssim, m)?)?;
     m.add_function(wrap_pyfunction!(rmse, m)?)?;

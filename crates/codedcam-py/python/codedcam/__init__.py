@@ -128,14 +128,17 @@ def scene_names() -> List[str]:
 
 
 def render_scene(name: str, frames: int = _SCENE_T, height: int = _SCENE_H, width: int = _SCENE_W, *,
-                 seed: int = 0) -> np.ndarray:
+                 seed: int = 0, colour: bool = False) -> np.ndarray:
     """A built-in synthetic scene ``(T, H, W)`` ``float32`` in ``[0, 1]`` (``codedcam scene``; the same as
-    the input ``scene:NAME:TxHxW:SEED``).
+    the input ``scene:NAME:TxHxW:SEED``); with ``colour`` the colour scene ``(T, H, W, 3)`` (``codedcam
+    scene --colour``).
 
     >>> codedcam.render_scene("rotate", 4, 8, 8).shape
     (4, 8, 8)
+    >>> codedcam.render_scene("rotate", 4, 8, 8, colour=True).shape
+    (4, 8, 8, 3)
     """
-    return _n.render_scene(name, frames, height, width, seed=seed)
+    return _n.render_scene(name, frames, height, width, seed=seed, colour=colour)
 
 
 # --- simulation -----------------------------------------------------------------------------------------
@@ -144,7 +147,7 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
              frames: Optional[int] = None, start: int = 0, bump: Optional[int] = None, patch: int = _WINDOW,
              order: Optional[int] = None, seed: int = 0, read_noise: float = 0.0,
              read_noise_unit: str = "fullscale", photons: Optional[float] = None,
-             bits: Optional[int] = None) -> Dict[str, Any]:
+             bits: Optional[int] = None, bayer: Optional[str] = None) -> Dict[str, Any]:
     """Simulates a coded-exposure capture of ``video`` ``(T, H, W)`` ``float32`` in ``[0, 1]``
     (``codedcam simulate``).
 
@@ -153,7 +156,10 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
     frame ``start`` are captured (default: the mask's T, or every frame). The sensor adds Gaussian read noise
     ``read_noise`` (``read_noise_unit`` ``"fullscale"``: a fraction of full scale; ``"grey8"``: grey levels
     of an 8-bit image of full scale), Poisson photon noise with ``photons`` electrons at full scale, and
-    quantises to ``bits`` bits; its noise is seeded from ``seed``.
+    quantises to ``bits`` bits; its noise is seeded from ``seed``. With ``bayer`` (``"rggb"``, ``"bggr"``,
+    ``"grbg"``, ``"gbrg"``) ``video`` is a colour video ``(T, H, W, 3)`` seen through that colour filter
+    array before the shutter (``codedcam simulate --bayer``): ``coded`` is one mosaicked plane and ``truth``
+    is ``(T, H, W, 3)``.
 
     Returns a dict: ``coded`` ``(H, W)`` ``float32``, ``mask`` ``(T, H, W)``, ``truth`` ``(T, H, W)``
     ``float32`` (the frames used), ``full_scale`` and ``adc_saturated_pixels``.
@@ -165,7 +171,7 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
     """
     return _n.simulate(video, mask=mask, shutter=shutter, frames=frames, start=start, bump=bump, patch=patch,
                        order=order, seed=seed, read_noise=read_noise, read_noise_unit=read_noise_unit,
-                       photons=photons, bits=bits)
+                       photons=photons, bits=bits, bayer=bayer)
 
 
 # --- reconstruction -------------------------------------------------------------------------------------
@@ -184,9 +190,15 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
                 stride: int = _STRIDE, iterations: Optional[int] = None, tv_weight: Optional[float] = None,
                 tv_weight_final: Optional[float] = None, threads: Optional[int] = None,
                 clip: bool = _CLIP, temporal_weight: Optional[float] = None, preset: str = "fast",
-                schedule: Optional[List[Tuple[float, int]]] = None) -> np.ndarray:
+                schedule: Optional[List[Tuple[float, int]]] = None, bayer: Optional[str] = None,
+                colour_method: str = "planes", demosaic: str = "malvar") -> np.ndarray:
     """The video ``(T, H, W)`` ``float32`` from one coded image ``(H, W)`` ``float32`` and its mask
     ``(T, H, W)`` (``codedcam reconstruct``).
+
+    With ``bayer`` the coded image is a colour capture through that Bayer pattern and the result is a colour
+    video ``(T, H, W, 3)`` (``codedcam reconstruct --bayer``): ``colour_method`` ``"planes"`` (each Bayer
+    sub-lattice reconstructed alone) or ``"mosaic"`` (the whole mosaicked plane), then every frame
+    demosaicked by ``demosaic`` ``"malvar"`` (Malvar-He-Cutler) or ``"bilinear"``.
 
     ``solver``: ``"omp"`` (the paper's per-patch OMP over ``dictionary`` ``(K, T, M, M)``; default the
     built-in dictionary for the mask's T), ``"gap-tv"``, ``"thin-out"`` (thin-out mask), ``"flexible-voxels"``
@@ -203,11 +215,15 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
     (9, 24, 24)
     >>> codedcam.reconstruct(coded, mask, solver="gap-tv", iterations=10).dtype
     dtype('float32')
+    >>> rgb = codedcam.simulate(codedcam.render_scene("mix", 9, 24, 24, colour=True), mask=mask, bayer="rggb")
+    >>> codedcam.reconstruct(rgb["coded"], mask, solver="gap-tv", iterations=10, bayer="rggb").shape
+    (9, 24, 24, 3)
     """
     return _n.reconstruct(coded, mask, dictionary, solver=solver, sparsity=sparsity, tolerance=tolerance,
                           stride=stride, iterations=iterations, tv_weight=tv_weight,
                           tv_weight_final=tv_weight_final, threads=threads, clip=clip,
-                          temporal_weight=temporal_weight, preset=preset, schedule=schedule)
+                          temporal_weight=temporal_weight, preset=preset, schedule=schedule, bayer=bayer,
+                          colour_method=colour_method, demosaic=demosaic)
 
 
 def reconstruct_tile(coded: np.ndarray, mask: np.ndarray, origin: Tuple[int, int], image: Tuple[int, int],
@@ -360,12 +376,15 @@ def evaluate(truth: np.ndarray, estimate: np.ndarray) -> Dict[str, Any]:
     """PSNR (peak 1), SSIM (Wang et al. 2004) and the paper's normalised RMSE of ``estimate`` against
     ``truth``, both ``(T, H, W)`` ``float32`` (``codedcam eval --json``): a dict with the per-frame means
     ``psnr``, ``ssim``, ``rmse``, the whole-volume ``psnr_volume`` and ``rmse_volume``, and ``per_frame``.
-    An exact frame's PSNR is ``None`` (infinite).
+    An exact frame's PSNR is ``None`` (infinite). Colour videos ``(T, H, W, 3)`` are compared as ``codedcam
+    eval --colour`` does: PSNR and RMSE over all three channels, SSIM per channel averaged.
 
     >>> v = codedcam.render_scene("mix", 4, 16, 16)
     >>> sorted(codedcam.evaluate(v, v * 0.9).keys())
     ['per_frame', 'psnr', 'psnr_volume', 'rmse', 'rmse_volume', 'ssim']
     """
+    if np.ndim(truth) == 4 and np.ndim(estimate) == 4:
+        return _n.evaluate_colour(truth, estimate)
     return _n.evaluate(truth, estimate)
 
 

@@ -122,12 +122,21 @@ def _block_task(block: np.ndarray, *, mask: np.ndarray, dictionary: Optional[np.
     return out
 
 
+@_picklable
+def _colour_task(block: np.ndarray, *, mask: np.ndarray, dictionary: Optional[np.ndarray], solver: str,
+                 options: Dict[str, Any]) -> np.ndarray:
+    """Reconstructs the whole colour coded images of one block: ``(n, T, H, W, 3)``."""
+    mask, dictionary = _ca(mask), None if dictionary is None else _ca(dictionary)
+    return np.stack([_n.reconstruct(_ca(c), mask, dictionary, solver=solver, **options) for c in block])
+
+
 def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] = None, *, solver: str = "omp",
                 layout: str = "stack", sparsity: int = codedcam._SPARSITY, tolerance: float = codedcam._TOLERANCE,
                 stride: int = codedcam._STRIDE, iterations: Optional[int] = None,
                 tv_weight: Optional[float] = None, tv_weight_final: Optional[float] = None,
                 threads: Optional[int] = 1, clip: bool = codedcam._CLIP, temporal_weight: Optional[float] = None,
-                preset: str = "fast", schedule: Optional[List[Tuple[float, int]]] = None) -> da.Array:
+                preset: str = "fast", schedule: Optional[List[Tuple[float, int]]] = None,
+                bayer: Optional[str] = None, colour_method: str = "planes", demosaic: str = "malvar") -> da.Array:
     """Reconstructs every coded image of ``coded`` ``(N, H, W)`` ``float32`` (a Dask array, or a NumPy array
     taken as one chunk per image) through ``mask`` ``(T, H, W)``, lazily: a Dask array ``(N, T, H, W)``
     ``float32`` (``layout="stack"``) or ``(N*T, H, W)`` (``layout="flat"``, the videos one after the other),
@@ -138,6 +147,10 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
     ``M - 1`` pixels per chunk; other solvers take chunks of whole images. ``dictionary`` ``(K, T, M, M)``
     defaults to the built-in one for T. The other parameters are those of :func:`codedcam.reconstruct`;
     ``threads`` is per task (default 1: the cluster's workers give the parallelism).
+
+    With ``bayer`` (a colour capture, see :func:`codedcam.reconstruct`) the result is ``(N, T, H, W, 3)``
+    (``layout="flat"``: ``(N*T, H, W, 3)``), chunks must hold whole images, and image ``i`` equals
+    ``codedcam.reconstruct(coded[i], mask, dictionary, bayer=bayer, ...)``.
 
     >>> import dask.array as da
     >>> mask = codedcam.generate_mask("pixel-bump", 9, 32, 32, seed=1)
@@ -167,6 +180,9 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
     if solver not in codedcam.solvers():
         codedcam.check_tiling(solver)  # raises the library's message for an unknown name
     spatial = len(coded.chunks[1]) > 1 or len(coded.chunks[2]) > 1
+    if bayer is not None and spatial:
+        raise ValueError("bayer: a colour capture is reconstructed from whole images; chunk the coded images "
+                         "along axis 0 only, e.g. coded.rechunk({1: -1, 2: -1})")
     if spatial:
         try:
             codedcam.check_tiling(solver)
@@ -192,6 +208,15 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
     if solver != "omp":  # whole images only (checked above): the iterative solvers' settings apply
         options.update(iterations=iterations, tv_weight=tv_weight, tv_weight_final=tv_weight_final,
                        temporal_weight=temporal_weight, preset=preset, schedule=schedule)
+    if bayer is not None:
+        options.update(bayer=bayer, colour_method=colour_method, demosaic=demosaic)
+        out = coded.map_blocks(
+            _colour_task, dtype=np.float32, new_axis=[1, 4],
+            chunks=(coded.chunks[0], (t,), (h,), (w,), (3,)), meta=np.empty((0, 0, 0, 0, 0), np.float32),
+            mask=dask.delayed(mask, pure=True), dictionary=dask.delayed(dictionary, pure=True), solver=solver,
+            options=options,
+        )
+        return out.reshape((coded.shape[0] * t, h, w, 3)) if layout == "flat" else out
     out = da.map_overlap(
         _block_task, coded, depth={0: 0, 1: halo, 2: halo}, boundary="none", trim=False,
         allow_rechunk=False, dtype=np.float32, new_axis=[1],
