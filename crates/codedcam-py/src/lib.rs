@@ -1273,6 +1273,53 @@ fn save_gif(
         .io()
 }
 
+/// A colour video (T, H, W, 3) float32 from a file (.npy (T, H, W, 3), a folder of RGB PNG frames) or a
+/// built-in scene rendered in colour.
+#[pyfunction]
+#[pyo3(signature = (path, var=None))]
+fn load_colour_video(py: Python<'_>, path: PathBuf, var: Option<String>) -> PyResult<Py<PyAny>> {
+    let spec = path.to_string_lossy().into_owned();
+    let v = py
+        .detach(|| codedcam_io::inputs::load_colour_video_spec(&spec, var.as_deref()))
+        .io()?;
+    Ok(v.into_pyarray(py).into_any().unbind())
+}
+
+/// Writes a colour video (T, H, W, 3) float32 in [0, 1] (clipped) as a folder of RGB PNG frames.
+#[pyfunction]
+#[pyo3(signature = (path, video, *, bits=8))]
+fn save_colour_png_frames(
+    py: Python<'_>,
+    path: PathBuf,
+    video: &Bound<'_, PyAny>,
+    bits: u32,
+) -> PyResult<()> {
+    let a = array::<f32, ndarray::Ix4>(video, "video", "(T, H, W, 3)")?;
+    let d = depth(bits)?;
+    let view = a.as_array();
+    py.detach(|| codedcam_io::colour::write_frames(&path, view, d))
+        .io()
+}
+
+/// Writes an animated colour GIF of one or more colour videos (T, H, W, 3) float32 side by side.
+#[pyfunction]
+#[pyo3(signature = (path, videos, *, delay_cs=8))]
+fn save_colour_gif(
+    py: Python<'_>,
+    path: PathBuf,
+    videos: Vec<Bound<'_, PyAny>>,
+    delay_cs: u16,
+) -> PyResult<()> {
+    let arrays = videos
+        .iter()
+        .enumerate()
+        .map(|(i, v)| array::<f32, ndarray::Ix4>(v, &format!("videos[{i}]"), "(T, H, W, 3)"))
+        .collect::<PyResult<Vec<_>>>()?;
+    let views: Vec<ndarray::ArrayView4<'_, f32>> = arrays.iter().map(|v| v.as_array()).collect();
+    py.detach(|| codedcam_io::colour::write_gif(&path, &views, delay_cs))
+        .io()
+}
+
 /// The library's defaults of the front ends' parameters (the Python wrappers take their defaults from here).
 #[pyfunction]
 fn defaults(py: Python<'_>) -> PyResult<Py<PyAny>> {
@@ -1324,6 +1371,9 @@ fn _codedcam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train_patches, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_colour, m)?)?;
+    m.add_function(wrap_pyfunction!(load_colour_video, m)?)?;
+    m.add_function(wrap_pyfunction!(save_colour_png_frames, m)?)?;
+    m.add_function(wrap_pyfunction!(save_colour_gif, m)?)?;
     m.add_function(wrap_pyfunction!(psnr, m)?)?;
     m.add_function(wrap_pyfunction!(ssim, m)?)?;
     m.add_function(wrap_pyfunction!(rmse, m)?)?;

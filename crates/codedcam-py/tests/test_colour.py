@@ -79,3 +79,16 @@ def test_dask_colour_equals_the_in_process_result(colour_sim):
     assert flat.shape == (2 * T, H, W, 3)
     with pytest.raises(ValueError, match="whole images"):
         cdask.reconstruct(da.from_array(stack, chunks=(1, 16, W)), mask, solver="gap-tv", bayer="grbg")
+
+
+def test_colour_frames_and_gifs_equal_the_cli(colour_sim, tmp):
+    run("reconstruct", colour_sim / "coded.npy", "--mask", colour_sim / "mask.npy", "--bayer", "grbg", "--solver",
+        "gap-tv", "-q", "-o", tmp / "est.npy", "--png-dir", tmp / "cli-frames", "--gif", tmp / "cli.gif")
+    est = np.load(tmp / "est.npy")
+    codedcam.save_png_frames(tmp / "py-frames", est)
+    codedcam.save_gif(tmp / "py.gif", [est])
+    for a, b in zip(sorted((tmp / "cli-frames").iterdir()), sorted((tmp / "py-frames").iterdir())):
+        assert a.name == b.name and a.read_bytes() == b.read_bytes()
+    assert (tmp / "cli.gif").read_bytes() == (tmp / "py.gif").read_bytes()
+    back = codedcam.load_colour_video(tmp / "py-frames")
+    assert back.shape == est.shape and np.abs(back - np.clip(est, 0, 1)).max() <= 0.5 / 255 + 1e-6

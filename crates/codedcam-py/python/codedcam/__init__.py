@@ -431,6 +431,17 @@ def load_video(path: PathLike, var: Optional[str] = None) -> np.ndarray:
     return _n.load_video(os.fspath(path), var)
 
 
+def load_colour_video(path: PathLike, var: Optional[str] = None) -> np.ndarray:
+    """A colour video ``(T, H, W, 3)`` ``float32`` from ``.npy`` (``float`` in ``[0, 1]``, ``uint8`` or
+    ``uint16``), a folder of RGB PNG frames, or a built-in scene ``"scene:NAME[:TxHxW[:SEED]]"`` rendered in
+    colour: the colour inputs of ``codedcam simulate --bayer``.
+
+    >>> codedcam.load_colour_video("scene:mix:4x8x8:1").shape
+    (4, 8, 8, 3)
+    """
+    return _n.load_colour_video(os.fspath(path), var)
+
+
 def load_mask(path: PathLike, var: Optional[str] = None) -> np.ndarray:
     """A mask ``(T, H, W)``: ``uint8`` when binary (0/1, or black and white PNG frames), ``float32`` when
     measured (values in ``[0, 1]``).
@@ -513,22 +524,36 @@ def save_png(path: PathLike, image: np.ndarray, *, bits: int = 8) -> None:
 
 
 def save_png_frames(path: PathLike, video: np.ndarray, *, bits: int = 8) -> None:
-    """Writes a video ``(T, H, W)`` ``float32`` in ``[0, 1]`` (clipped) as a folder of grey PNG frames.
+    """Writes a video ``(T, H, W)`` ``float32`` in ``[0, 1]`` (clipped) as a folder of grey PNG frames, or a
+    colour video ``(T, H, W, 3)`` as RGB frames.
 
     >>> import tempfile, os.path
     >>> d = os.path.join(tempfile.mkdtemp(), "frames")
     >>> codedcam.save_png_frames(d, codedcam.render_scene("mix", 3, 8, 8))
     >>> len(os.listdir(d))
     3
+    >>> codedcam.save_png_frames(d + "-rgb", codedcam.render_scene("mix", 3, 8, 8, colour=True))
+    >>> codedcam.load_colour_video(d + "-rgb").shape
+    (3, 8, 8, 3)
     """
-    _n.save_png_frames(os.fspath(path), video, bits=bits)
+    if np.ndim(video) == 4:
+        _n.save_colour_png_frames(os.fspath(path), video, bits=bits)
+    else:
+        _n.save_png_frames(os.fspath(path), video, bits=bits)
 
 
 def save_gif(path: PathLike, videos: Sequence[np.ndarray], *, delay_cs: int = 8) -> None:
-    """Writes an animated grey GIF of one or more videos ``(T, H, W)`` ``float32`` side by side.
+    """Writes an animated grey GIF of one or more videos ``(T, H, W)`` ``float32`` side by side, or a colour
+    GIF of colour videos ``(T, H, W, 3)``.
 
     >>> import tempfile, os.path
     >>> v = codedcam.render_scene("mix", 3, 8, 8)
     >>> codedcam.save_gif(os.path.join(tempfile.mkdtemp(), "v.gif"), [v, v])
+    >>> c = codedcam.render_scene("mix", 3, 8, 8, colour=True)
+    >>> codedcam.save_gif(os.path.join(tempfile.mkdtemp(), "c.gif"), [c, c])
     """
-    _n.save_gif(os.fspath(path), list(videos), delay_cs=delay_cs)
+    videos = list(videos)
+    if videos and all(np.ndim(v) == 4 for v in videos):
+        _n.save_colour_gif(os.fspath(path), videos, delay_cs=delay_cs)
+    else:
+        _n.save_gif(os.fspath(path), videos, delay_cs=delay_cs)
