@@ -1,6 +1,6 @@
 //! Colour videos `(T, H, W, 3)` (red, green, blue; `f32` in `[0, 1]`): reading them from `.npy` files,
-//! TIFF or MATLAB arrays of that shape, folders of RGB PNG frames and built-in scenes, and writing them as
-//! folders of RGB PNG frames and animated colour GIFs.
+//! TIFF or MATLAB arrays of that shape, folders of RGB PNG frames, video files (feature `ffmpeg`, RGB24)
+//! and built-in scenes, and writing them as folders of RGB PNG frames and animated colour GIFs.
 //!
 //! Reading follows the grey loaders' rule by stored type: `u8` and `u16` are divided by 255 and 65535,
 //! floats are taken as they are and must lie in `[0, 1]`; other integer types are refused. A folder of PNG
@@ -25,8 +25,8 @@ use ndarray::{Array4, ArrayView3, ArrayView4, Axis, Ix4};
 use std::fs::File;
 use std::path::Path;
 
-/// Loads a colour video `(T, H, W, 3)` from a folder of RGB PNG frames, or from a file holding a 4-D
-/// `(T, H, W, 3)` array (`.npy`, TIFF, `.mat` with `var`). Values must end up finite and in `[0, 1]`; a
+/// Loads a colour video `(T, H, W, 3)` from a folder of RGB PNG frames, a video file (feature `ffmpeg`),
+/// or a file holding a 4-D `(T, H, W, 3)` array (`.npy`, TIFF, `.mat` with `var`). Values must end up finite and in `[0, 1]`; a
 /// grey (3-D) video is an error saying so.
 ///
 /// ```
@@ -43,7 +43,11 @@ pub fn load_colour_video(path: impl AsRef<Path>, var: Option<&str>) -> Result<Co
     let video = if path.is_dir() {
         read_frames(path)?
     } else {
-        let a = crate::load_array(path, var)?;
+        let a = match crate::Format::of(path) {
+            #[cfg(feature = "ffmpeg")]
+            Some(crate::Format::Video) => crate::ffmpeg::read_video_rgb(path)?,
+            _ => crate::load_array(path, var)?,
+        };
         match a.shape() {
             [_, _, _, 3] => {}
             [t, h, w] => {

@@ -1,7 +1,9 @@
 //! Video files (mp4, avi, mov, mkv, webm, ...) through FFmpeg, behind the cargo feature `ffmpeg`.
 //!
 //! Frames are decoded and converted by FFmpeg's scaler to 8-bit grey (`GRAY8`, BT.601 luma, the same as
-//! `ffmpeg -pix_fmt gray`), returned as `u8` `(T, H, W)`; [`crate::load_video`] divides by 255.
+//! `ffmpeg -pix_fmt gray`), returned as `u8` `(T, H, W)`; [`crate::load_video`] divides by 255. For colour
+//! capture, [`read_video_rgb`] converts to `RGB24` instead, `u8` `(T, H, W, 3)` (the same as `ffmpeg -pix_fmt
+//! rgb24`).
 
 use crate::array::{limits, Array};
 use crate::error::{decoding, Error, Result};
@@ -16,7 +18,21 @@ use std::path::Path;
 /// assert_eq!(clip.ndim(), 3);
 /// ```
 pub fn read_video(path: impl AsRef<Path>) -> Result<Array> {
-    let path = path.as_ref();
+    decode(path.as_ref(), ff::format::Pixel::GRAY8, 1)
+}
+
+/// Decodes every frame of a video file to RGB `u8`, `(T, H, W, 3)`.
+///
+/// ```no_run
+/// let clip = codedcam_io::ffmpeg::read_video_rgb("clip.mp4").unwrap();
+/// assert_eq!(clip.shape()[3], 3);
+/// ```
+pub fn read_video_rgb(path: impl AsRef<Path>) -> Result<Array> {
+    decode(path.as_ref(), ff::format::Pixel::RGB24, 3)
+}
+
+/// Decodes every frame converted to `pixel`, a packed 8-bit format of `channels` bytes per pixel.
+fn decode(path: &Path, pixel: ff::format::Pixel, channels: usize) -> Result<Array> {
     if !path.is_file() {
         return Err(Error::io(
             path,
@@ -47,14 +63,14 @@ pub fn read_video(path: impl AsRef<Path>) -> Result<Array> {
         dec.format(),
         w,
         h,
-        ff::format::Pixel::GRAY8,
+        pixel,
         w,
         h,
         ff::software::scaling::Flags::BILINEAR
             | ff::software::scaling::Flags::ACCURATE_RND
             | ff::software::scaling::Flags::BITEXACT,
     )
-    .map_err(|e| ffe("cannot set up the grey conversion", e))?;
+    .map_err(|e| ffe("cannot set up the pixel conversion", e))?;
     let (wu, hu) = (w as usize, h as usize);
     let mut data: Vec<u8> = Vec::new();
     let mut frames = 0u64;
@@ -75,15 +91,16 @@ pub fn read_video(path: impl AsRef<Path>) -> Result<Array> {
                     ),
                 ));
             }
-            limits::check_shape(path, &[*frames + 1, h as u64, w as u64], 1)?;
-            let mut grey = ff::util::frame::Video::empty();
+            limits::check_shape(path, &[*frames + 1, h as u64, w as u64, channels as u64], 1)?;
+            let mut converted = ff::util::frame::Video::empty();
             scaler
-                .run(&decoded, &mut grey)
-                .map_err(|e| ffe("grey conversion failed", e))?;
-            let stride = grey.stride(0);
-            let plane = grey.data(0);
+                .run(&decoded, &mut converted)
+                .map_err(|e| ffe("pixel conversion failed", e))?;
+            let stride = converted.stride(0);
+            let plane = converted.data(0);
+            let row = wu * channels;
             for y in 0..hu {
-                data.extend_from_slice(&plane[y * stride..y * stride + wu]);
+                data.extend_from_slice(&plane[y * stride..y * stride + row]);
             }
             *frames += 1;
         }
@@ -103,7 +120,12 @@ pub fn read_video(path: impl AsRef<Path>) -> Result<Array> {
     if frames == 0 {
         return Err(decoding(path, "the video stream holds no frames"));
     }
-    let a = ArrayD::from_shape_vec(IxDyn(&[frames as usize, hu, wu]), data)
+    let shape: &[usize] = if channels == 1 {
+        &[frames as usize, hu, wu]
+    } else {
+        &[frames as usize, hu, wu, channels]
+    };
+    let a = ArrayD::from_shape_vec(IxDyn(shape), data)
         .map_err(|e| decoding(path, format!("internal shape error: {e}")))?;
     Ok(Array::U8(a))
 }

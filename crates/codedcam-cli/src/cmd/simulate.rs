@@ -80,8 +80,8 @@ pub struct SimulateArgs {
     shutter_args: ShutterArgs,
     #[command(flatten)]
     sensor: SensorArgs,
-    /// A colour sensor: VIDEO is a colour video (T, H, W, 3) (.npy, a folder of RGB PNG frames; built-in
-    /// scenes render in colour) seen through this Bayer colour filter array (rggb, bggr, grbg, gbrg) before
+    /// A colour sensor: VIDEO is a colour video (T, H, W, 3) (.npy, a folder of RGB PNG frames, a video file
+    /// with the `ffmpeg` feature; built-in scenes render in colour) seen through this Bayer colour filter array (rggb, bggr, grbg, gbrg) before
     /// the shutter; the coded image is one mosaicked plane and truth.npy is (T, H, W, 3)
     #[arg(long, value_name = "PATTERN", value_parser = |s: &str| s.parse::<Bayer>())]
     bayer: Option<Bayer>,
