@@ -81,8 +81,9 @@ pub struct SimulateArgs {
     #[command(flatten)]
     sensor: SensorArgs,
     /// A colour sensor: VIDEO is a colour video (T, H, W, 3) (.npy, a folder of RGB PNG frames, a video file
-    /// with the `ffmpeg` feature; built-in scenes render in colour) seen through this Bayer colour filter array (rggb, bggr, grbg, gbrg) before
-    /// the shutter; the coded image is one mosaicked plane and truth.npy is (T, H, W, 3)
+    /// with the `ffmpeg` feature; built-in scenes render in colour) seen through this Bayer colour filter
+    /// array (rggb, bggr, grbg, gbrg) before the shutter; the coded image is one mosaicked plane and
+    /// truth.npy is (T, H, W, 3)
     #[arg(long, value_name = "PATTERN", value_parser = |s: &str| s.parse::<Bayer>())]
     bayer: Option<Bayer>,
     /// Output folder; receives coded.npy (H, W) f32, mask.npy (T, H, W) u8 (f32 for a real-valued mask),
