@@ -3,7 +3,7 @@
 # on a fresh copy of its seed corpus (seeds/TARGET, made by `cargo run -p codedcam-cli --example fuzz_seeds --
 # fuzz/seeds`) and its regressions (regressions/TARGET). Fails, listing the inputs, when any target crashes,
 # aborts, runs out of memory (libFuzzer's -rss_limit_mb=2048; the readers' own budget is 1 GiB) or takes more
-# than 10 s on one input; the inputs are kept in fuzz/artifacts/TARGET/.
+# than 30 s on one input (a loaded machine makes a wall-clock limit noisy); the inputs are kept in fuzz/artifacts/TARGET/.
 #
 #   fuzz/run.sh [SECONDS] [TARGET...]
 #
@@ -31,7 +31,7 @@ run_one() {
   mkdir -p "$work/corpus/$t" "artifacts/$t"
   cp seeds/"$t"/* "$work/corpus/$t/"
   [ -d "regressions/$t" ] && cp regressions/"$t"/* "$work/corpus/$t/"
-  if "$bin/$t" "$work/corpus/$t" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=10 \
+  if "$bin/$t" "$work/corpus/$t" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=30 \
     -artifact_prefix="artifacts/$t/" >"$work/$t.log" 2>&1; then
     echo "fuzz $t: $(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/')"
   else

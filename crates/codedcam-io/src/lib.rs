@@ -42,6 +42,7 @@
 pub mod array;
 pub mod atomic;
 pub mod builtin;
+pub mod colour;
 pub mod error;
 #[cfg(feature = "ffmpeg")]
 pub mod ffmpeg;

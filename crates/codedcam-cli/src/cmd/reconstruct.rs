@@ -1,6 +1,7 @@
 use crate::{dictfile, input};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
+use codedcam::colour::{Bayer, ColourMethod, ColourOptions, Demosaic};
 use codedcam::solve::method::{
     self, Preset, Solver, SolverInfo, SolverOptions, SolverProgress, WarmStart,
 };
@@ -142,6 +143,20 @@ pub struct ReconstructArgs {
     /// the cost of time), e.g. 25:10,12:10,6:10
     #[arg(long, value_name = "LIST")]
     schedule: Option<String>,
+    /// CODED is a colour capture (one mosaicked plane) through this Bayer colour filter array (rggb, bggr,
+    /// grbg, gbrg): the output is a colour video (T, H, W, 3), .npy
+    #[arg(long, value_name = "PATTERN", value_parser = |s: &str| s.parse::<Bayer>())]
+    pub bayer: Option<Bayer>,
+    /// With --bayer: planes = each Bayer sub-lattice alone, a half-resolution coded image with its own
+    /// sub-mask (far better on colour scenes); mosaic = the solver on the whole full-resolution mosaicked plane
+    #[arg(long, value_name = "M", requires = "bayer", default_value_t = ColourMethod::default(),
+          value_parser = |s: &str| s.parse::<ColourMethod>())]
+    colour_method: ColourMethod,
+    /// With --bayer: the demosaicking of the recovered mosaicked frames: malvar (Malvar-He-Cutler
+    /// gradient-corrected linear) or bilinear
+    #[arg(long, value_name = "D", requires = "bayer", default_value_t = Demosaic::default(),
+          value_parser = |s: &str| s.parse::<Demosaic>())]
+    demosaic: Demosaic,
     /// Worker threads [default: all cores]; the result is the same for any number
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
@@ -249,8 +264,9 @@ struct Staged {
     tiff: bool,
     png_dir: Option<PathBuf>,
     gif: Option<PathBuf>,
-    /// The run record (OUT.run.json) and, with --report, the page (OUT.report.html).
-    record: PathBuf,
+    /// The run record (OUT.run.json; none for a colour reconstruction) and, with --report, the page
+    /// (OUT.report.html).
+    record: Option<PathBuf>,
     html: Option<PathBuf>,
 }
 
@@ -286,9 +302,14 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
         None => None,
     };
     let (record, html) = super::report::beside(output, a.report)?;
-    let record = outputs
-        .file(&record)
-        .with_context(|| format!("the run record {}", record.display()))?;
+    let record = match a.bayer {
+        Some(_) => None,
+        None => Some(
+            outputs
+                .file(&record)
+                .with_context(|| format!("the run record {}", record.display()))?,
+        ),
+    };
     let html = match html {
         Some(h) => Some(
             outputs
@@ -352,6 +373,12 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
     reject_ignored_flags(&a, Solver::from(a.solver))?;
     if a.calibration.is_none() {
         if let Some(capture) = super::reconstruct_capture::Capture::detect(&a)? {
+            if a.bayer.is_some() {
+                bail!(
+                    "--bayer applies to one coded image (CODED {} is a whole capture); pick one with --index I",
+                    a.coded.display()
+                );
+            }
             if a.report {
                 bail!(
                     "--report applies to one coded image (CODED {} is a whole capture); pick one with \
@@ -364,7 +391,16 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
             return super::reconstruct_capture::run(&a, capture, setup);
         }
     }
+    if a.bayer.is_some() && a.report {
+        bail!("--report shows grey videos only; it does not apply to a colour reconstruction (--bayer)");
+    }
     let staged = stage_outputs(&a)?;
+    if a.bayer.is_some() && staged.tiff {
+        bail!(
+            "-o {}: a colour reconstruction (--bayer) is written as .npy (T, H, W, 3), not as a TIFF stack",
+            staged.npy.display()
+        );
+    }
     let mask = input::mask(&a.mask, a.mask_var.as_deref(), "--mask")?;
     let (t, h, w) = mask.dim();
     let coded = match &a.calibration {
@@ -385,7 +421,9 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         dict,
         options,
     } = setup(&a, mask, threads)?;
-    estimate_memory(&a, (t, h, w), dict.as_ref(), threads, 0)?;
+    // A colour reconstruction also holds the demosaicked video and its clipped copy, 3 channels each.
+    let held = if a.bayer.is_some() { t * 3 } else { t };
+    estimate_memory(&a, (held, h, w), dict.as_ref(), threads, 0)?;
     if matches!(
         solver,
         Solver::GapTv | Solver::P2c2 | Solver::GapTv3 | Solver::Desci
@@ -474,48 +512,44 @@ fn run_one(
         bar.set_position(p.done as u64);
     };
     let started = std::time::Instant::now();
+    if let Some(bayer) = a.bayer {
+        let colour = ColourOptions {
+            bayer,
+            method: a.colour_method,
+            demosaic: a.demosaic,
+        };
+        let (estimate, infos) = codedcam::parallel::with_threads(threads, || {
+            codedcam::colour::reconstruct(
+                &colour,
+                solver,
+                mask,
+                coded,
+                dict,
+                options,
+                Some(&observer),
+            )
+        })
+        .context("--threads")?
+        .with_context(|| {
+            format!(
+                "reconstructing a colour capture ({}, --bayer {bayer} --colour-method {})",
+                solver_context(solver),
+                a.colour_method
+            )
+        })?;
+        bar.finish_and_clear();
+        for info in infos {
+            report(info, a.quiet);
+        }
+        return write_colour_outputs(staged, &estimate);
+    }
     let (estimate, info) = codedcam::parallel::with_threads(threads, || {
         method::reconstruct(solver, mask, coded, dict, options, None, Some(&observer))
     })
     .context("--threads")?
     .with_context(|| format!("reconstructing ({})", solver_context(solver)))?;
     bar.finish_and_clear();
-    match info {
-        SolverInfo::Omp(info) => {
-            if let Some(n) = info.never_open {
-                eprintln!(
-                    "warning: {} mask pixel(s) are never open (first at (y, x) = ({}, {})); their values are \
-                     inferred from neighbouring patches only",
-                    n.count, n.first.0, n.first.1
-                );
-            }
-            if !a.quiet {
-                eprintln!(
-                    "OMP: {} patches, {:.2} atoms per patch, {:.1} s",
-                    info.patches,
-                    info.mean_atoms,
-                    info.elapsed.as_secs_f64()
-                );
-            }
-        }
-        SolverInfo::GapTv(info) if !a.quiet => eprintln!(
-            "GAP-TV: {} iterations, {:.1} s",
-            info.iterations,
-            info.elapsed.as_secs_f64()
-        ),
-        SolverInfo::GapTv3(info) if !a.quiet => eprintln!(
-            "GAP-TV3: {} iterations, {:.1} s",
-            info.iterations,
-            info.elapsed.as_secs_f64()
-        ),
-        SolverInfo::Desci(warm, info) if !a.quiet => eprintln!(
-            "DeSCI: warm start {} iterations, low-rank {} iterations, {:.1} s",
-            warm.iterations,
-            info.iterations,
-            (warm.elapsed + info.elapsed).as_secs_f64()
-        ),
-        _ => {}
-    }
+    report(info, a.quiet);
     let rec = run_record(
         a,
         solver,
@@ -525,6 +559,63 @@ fn run_one(
     );
     let output = a.output.as_deref().context("-o OUT.npy is required")?;
     write_outputs(staged, &estimate, &rec, output)
+}
+
+/// Prints what the solver reports: never-open pixels always, its statistics unless `quiet`.
+fn report(info: SolverInfo, quiet: bool) {
+    match info {
+        SolverInfo::Omp(info) => {
+            if let Some(n) = info.never_open {
+                eprintln!(
+                    "warning: {} mask pixel(s) are never open (first at (y, x) = ({}, {})); their values are \
+                     inferred from neighbouring patches only",
+                    n.count, n.first.0, n.first.1
+                );
+            }
+            if !quiet {
+                eprintln!(
+                    "OMP: {} patches, {:.2} atoms per patch, {:.1} s",
+                    info.patches,
+                    info.mean_atoms,
+                    info.elapsed.as_secs_f64()
+                );
+            }
+        }
+        SolverInfo::GapTv(info) if !quiet => eprintln!(
+            "GAP-TV: {} iterations, {:.1} s",
+            info.iterations,
+            info.elapsed.as_secs_f64()
+        ),
+        SolverInfo::GapTv3(info) if !quiet => eprintln!(
+            "GAP-TV3: {} iterations, {:.1} s",
+            info.iterations,
+            info.elapsed.as_secs_f64()
+        ),
+        SolverInfo::Desci(warm, info) if !quiet => eprintln!(
+            "DeSCI: warm start {} iterations, low-rank {} iterations, {:.1} s",
+            warm.iterations,
+            info.iterations,
+            (warm.elapsed + info.elapsed).as_secs_f64()
+        ),
+        _ => {}
+    }
+}
+
+/// Writes a colour reconstruction (T, H, W, 3): `-o` as `.npy`, RGB PNG frames, a colour GIF; no run record
+/// (the report shows grey videos).
+fn write_colour_outputs(staged: Staged, video: &codedcam::colour::ColourVideo) -> Result<()> {
+    codedcam_io::save_npy(&staged.npy, video).context("writing the output (-o)")?;
+    if let Some(dir) = &staged.png_dir {
+        codedcam_io::colour::write_frames(dir, video.view(), codedcam_io::BitDepth::Eight)
+            .context("writing the frames (--png-dir)")?;
+    }
+    if let Some(g) = &staged.gif {
+        codedcam_io::colour::write_gif(g, &[video.view()], 8).context("writing the GIF (--gif)")?;
+    }
+    staged
+        .outputs
+        .commit()
+        .context("putting the outputs in place (-o, --png-dir, --gif)")
 }
 
 /// The run record of a reconstruction (no ground truth: `eval` measures against one).
@@ -679,9 +770,13 @@ fn write_outputs(
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(std::path::Path::new("."));
     let name = rec.videos[0].path.as_str();
+    let record = staged
+        .record
+        .as_deref()
+        .context("internal: no run record staged")?;
     super::report::write(
         rec,
-        &staged.record,
+        record,
         staged.html.as_deref(),
         base,
         &[(name, &staged.npy)],

@@ -129,14 +129,17 @@ def scene_names() -> List[str]:
 
 
 def render_scene(name: str, frames: int = _SCENE_T, height: int = _SCENE_H, width: int = _SCENE_W, *,
-                 seed: int = 0) -> np.ndarray:
+                 seed: int = 0, colour: bool = False) -> np.ndarray:
     """A built-in synthetic scene ``(T, H, W)`` ``float32`` in ``[0, 1]`` (``codedcam scene``; the same as
-    the input ``scene:NAME:TxHxW:SEED``).
+    the input ``scene:NAME:TxHxW:SEED``); with ``colour`` the colour scene ``(T, H, W, 3)`` (``codedcam
+    scene --colour``).
 
     >>> codedcam.render_scene("rotate", 4, 8, 8).shape
     (4, 8, 8)
+    >>> codedcam.render_scene("rotate", 4, 8, 8, colour=True).shape
+    (4, 8, 8, 3)
     """
-    return _n.render_scene(name, frames, height, width, seed=seed)
+    return _n.render_scene(name, frames, height, width, seed=seed, colour=colour)
 
 
 # --- simulation -----------------------------------------------------------------------------------------
@@ -145,7 +148,7 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
              frames: Optional[int] = None, start: int = 0, bump: Optional[int] = None, patch: int = _WINDOW,
              order: Optional[int] = None, seed: int = 0, read_noise: float = 0.0,
              read_noise_unit: str = "fullscale", photons: Optional[float] = None,
-             bits: Optional[int] = None) -> Dict[str, Any]:
+             bits: Optional[int] = None, bayer: Optional[str] = None) -> Dict[str, Any]:
     """Simulates a coded-exposure capture of ``video`` ``(T, H, W)`` ``float32`` in ``[0, 1]``
     (``codedcam simulate``).
 
@@ -154,7 +157,10 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
     frame ``start`` are captured (default: the mask's T, or every frame). The sensor adds Gaussian read noise
     ``read_noise`` (``read_noise_unit`` ``"fullscale"``: a fraction of full scale; ``"grey8"``: grey levels
     of an 8-bit image of full scale), Poisson photon noise with ``photons`` electrons at full scale, and
-    quantises to ``bits`` bits; its noise is seeded from ``seed``.
+    quantises to ``bits`` bits; its noise is seeded from ``seed``. With ``bayer`` (``"rggb"``, ``"bggr"``,
+    ``"grbg"``, ``"gbrg"``) ``video`` is a colour video ``(T, H, W, 3)`` seen through that colour filter
+    array before the shutter (``codedcam simulate --bayer``): ``coded`` is one mosaicked plane and ``truth``
+    is ``(T, H, W, 3)``.
 
     Returns a dict: ``coded`` ``(H, W)`` ``float32``, ``mask`` ``(T, H, W)``, ``truth`` ``(T, H, W)``
     ``float32`` (the frames used), ``full_scale`` and ``adc_saturated_pixels``.
@@ -166,7 +172,7 @@ def simulate(video: np.ndarray, *, mask: Optional[np.ndarray] = None, shutter: O
     """
     return _n.simulate(video, mask=mask, shutter=shutter, frames=frames, start=start, bump=bump, patch=patch,
                        order=order, seed=seed, read_noise=read_noise, read_noise_unit=read_noise_unit,
-                       photons=photons, bits=bits)
+                       photons=photons, bits=bits, bayer=bayer)
 
 
 def features() -> List[str]:
@@ -196,9 +202,15 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
                 stride: int = _STRIDE, iterations: Optional[int] = None, tv_weight: Optional[float] = None,
                 tv_weight_final: Optional[float] = None, threads: Optional[int] = None,
                 clip: bool = _CLIP, temporal_weight: Optional[float] = None, preset: str = "fast",
-                schedule: Optional[List[Tuple[float, int]]] = None) -> np.ndarray:
+                schedule: Optional[List[Tuple[float, int]]] = None, bayer: Optional[str] = None,
+                colour_method: str = "planes", demosaic: str = "malvar") -> np.ndarray:
     """The video ``(T, H, W)`` ``float32`` from one coded image ``(H, W)`` ``float32`` and its mask
     ``(T, H, W)`` (``codedcam reconstruct``).
+
+    With ``bayer`` the coded image is a colour capture through that Bayer pattern and the result is a colour
+    video ``(T, H, W, 3)`` (``codedcam reconstruct --bayer``): ``colour_method`` ``"planes"`` (each Bayer
+    sub-lattice reconstructed alone) or ``"mosaic"`` (the whole mosaicked plane), then every frame
+    demosaicked by ``demosaic`` ``"malvar"`` (Malvar-He-Cutler) or ``"bilinear"``.
 
     ``solver``: ``"omp"`` (the paper's per-patch OMP over ``dictionary`` ``(K, T, M, M)``; default the
     built-in dictionary for the mask's T), ``"gap-tv"``, ``"thin-out"`` (thin-out mask), ``"flexible-voxels"``
@@ -215,11 +227,15 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
     (9, 24, 24)
     >>> codedcam.reconstruct(coded, mask, solver="gap-tv", iterations=10).dtype
     dtype('float32')
+    >>> rgb = codedcam.simulate(codedcam.render_scene("mix", 9, 24, 24, colour=True), mask=mask, bayer="rggb")
+    >>> codedcam.reconstruct(rgb["coded"], mask, solver="gap-tv", iterations=10, bayer="rggb").shape
+    (9, 24, 24, 3)
     """
     return _n.reconstruct(coded, mask, dictionary, solver=solver, sparsity=sparsity, tolerance=tolerance,
                           stride=stride, iterations=iterations, tv_weight=tv_weight,
                           tv_weight_final=tv_weight_final, threads=threads, clip=clip,
-                          temporal_weight=temporal_weight, preset=preset, schedule=schedule)
+                          temporal_weight=temporal_weight, preset=preset, schedule=schedule, bayer=bayer,
+                          colour_method=colour_method, demosaic=demosaic)
 
 
 def reconstruct_tile(coded: np.ndarray, mask: np.ndarray, origin: Tuple[int, int], image: Tuple[int, int],
@@ -372,12 +388,15 @@ def evaluate(truth: np.ndarray, estimate: np.ndarray) -> Dict[str, Any]:
     """PSNR (peak 1), SSIM (Wang et al. 2004) and the paper's normalised RMSE of ``estimate`` against
     ``truth``, both ``(T, H, W)`` ``float32`` (``codedcam eval --json``): a dict with the per-frame means
     ``psnr``, ``ssim``, ``rmse``, the whole-volume ``psnr_volume`` and ``rmse_volume``, and ``per_frame``.
-    An exact frame's PSNR is ``None`` (infinite).
+    An exact frame's PSNR is ``None`` (infinite). Colour videos ``(T, H, W, 3)`` are compared as ``codedcam
+    eval --colour`` does: PSNR and RMSE over all three channels, SSIM per channel averaged.
 
     >>> v = codedcam.render_scene("mix", 4, 16, 16)
     >>> sorted(codedcam.evaluate(v, v * 0.9).keys())
     ['per_frame', 'psnr', 'psnr_volume', 'rmse', 'rmse_volume', 'ssim']
     """
+    if np.ndim(truth) == 4 and np.ndim(estimate) == 4:
+        return _n.evaluate_colour(truth, estimate)
     return _n.evaluate(truth, estimate)
 
 
@@ -422,6 +441,17 @@ def load_video(path: PathLike, var: Optional[str] = None) -> np.ndarray:
     (4, 8, 8)
     """
     return _n.load_video(os.fspath(path), var)
+
+
+def load_colour_video(path: PathLike, var: Optional[str] = None) -> np.ndarray:
+    """A colour video ``(T, H, W, 3)`` ``float32`` from ``.npy`` (``float`` in ``[0, 1]``, ``uint8`` or
+    ``uint16``), a folder of RGB PNG frames, or a built-in scene ``"scene:NAME[:TxHxW[:SEED]]"`` rendered in
+    colour: the colour inputs of ``codedcam simulate --bayer``.
+
+    >>> codedcam.load_colour_video("scene:mix:4x8x8:1").shape
+    (4, 8, 8, 3)
+    """
+    return _n.load_colour_video(os.fspath(path), var)
 
 
 def load_mask(path: PathLike, var: Optional[str] = None) -> np.ndarray:
@@ -506,25 +536,39 @@ def save_png(path: PathLike, image: np.ndarray, *, bits: int = 8) -> None:
 
 
 def save_png_frames(path: PathLike, video: np.ndarray, *, bits: int = 8) -> None:
-    """Writes a video ``(T, H, W)`` ``float32`` in ``[0, 1]`` (clipped) as a folder of grey PNG frames.
+    """Writes a video ``(T, H, W)`` ``float32`` in ``[0, 1]`` (clipped) as a folder of grey PNG frames, or a
+    colour video ``(T, H, W, 3)`` as RGB frames.
 
     >>> import tempfile, os.path
     >>> d = os.path.join(tempfile.mkdtemp(), "frames")
     >>> codedcam.save_png_frames(d, codedcam.render_scene("mix", 3, 8, 8))
     >>> len(os.listdir(d))
     3
+    >>> codedcam.save_png_frames(d + "-rgb", codedcam.render_scene("mix", 3, 8, 8, colour=True))
+    >>> codedcam.load_colour_video(d + "-rgb").shape
+    (3, 8, 8, 3)
     """
-    _n.save_png_frames(os.fspath(path), video, bits=bits)
+    if np.ndim(video) == 4:
+        _n.save_colour_png_frames(os.fspath(path), video, bits=bits)
+    else:
+        _n.save_png_frames(os.fspath(path), video, bits=bits)
 
 
 def save_gif(path: PathLike, videos: Sequence[np.ndarray], *, delay_cs: int = 8) -> None:
-    """Writes an animated grey GIF of one or more videos ``(T, H, W)`` ``float32`` side by side.
+    """Writes an animated grey GIF of one or more videos ``(T, H, W)`` ``float32`` side by side, or a colour
+    GIF of colour videos ``(T, H, W, 3)``.
 
     >>> import tempfile, os.path
     >>> v = codedcam.render_scene("mix", 3, 8, 8)
     >>> codedcam.save_gif(os.path.join(tempfile.mkdtemp(), "v.gif"), [v, v])
+    >>> c = codedcam.render_scene("mix", 3, 8, 8, colour=True)
+    >>> codedcam.save_gif(os.path.join(tempfile.mkdtemp(), "c.gif"), [c, c])
     """
-    _n.save_gif(os.fspath(path), list(videos), delay_cs=delay_cs)
+    videos = list(videos)
+    if videos and all(np.ndim(v) == 4 for v in videos):
+        _n.save_colour_gif(os.fspath(path), videos, delay_cs=delay_cs)
+    else:
+        _n.save_gif(os.fspath(path), videos, delay_cs=delay_cs)
 
 
 STUDIES: List[str] = list(_n.STUDIES)
