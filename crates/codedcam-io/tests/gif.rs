@@ -54,3 +54,100 @@ fn side_by_side_with_gap_and_clipping() {
     want.extend(vec![255u8; 6]);
     assert_eq!(row, want);
 }
+
+/// GIF input composites frames as a browser shows them: a partial frame paints its rectangle over the picture
+/// (transparent pixels keep what is below), "restore to background" clears its rectangle to black afterwards,
+/// "restore to previous" puts back the picture from before the frame. Colours are kept exactly (each frame's
+/// own palette, 3 colours here, so no quantisation).
+#[test]
+fn gif_input_composites_partial_frames_with_their_disposal() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("c.gif");
+    let (w, h) = (8usize, 6usize);
+    let base = |x: usize, y: usize| [10 * x as u8 + 5, 20 * y as u8 + 3, 77];
+    {
+        let f = std::fs::File::create(&p).unwrap();
+        let mut enc = gif::Encoder::new(f, w as u16, h as u16, &[]).unwrap();
+        // Frame 0: the whole screen, kept.
+        let mut rgba: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                let [r, g, b] = base(i % w, i / w);
+                [r, g, b, 255]
+            })
+            .collect();
+        let mut f0 = gif::Frame::from_rgba(w as u16, h as u16, &mut rgba);
+        f0.dispose = gif::DisposalMethod::Keep;
+        enc.write_frame(&f0).unwrap();
+        // Frame 1: a 4 x 3 red rectangle at (2, 1) with a transparent column, then cleared to background.
+        let mut part: Vec<u8> = (0..4 * 3)
+            .flat_map(|i| {
+                if i % 4 == 1 {
+                    [0, 0, 0, 0]
+                } else {
+                    [255, 0, 0, 255]
+                }
+            })
+            .collect();
+        let mut f1 = gif::Frame::from_rgba(4, 3, &mut part);
+        (f1.left, f1.top, f1.dispose) = (2, 1, gif::DisposalMethod::Background);
+        enc.write_frame(&f1).unwrap();
+        // Frame 2: a 3 x 2 green block at (5, 4), then restored to the picture before it.
+        let mut part: Vec<u8> = (0..3 * 2).flat_map(|_| [0, 255, 0, 255]).collect();
+        let mut f2 = gif::Frame::from_rgba(3, 2, &mut part);
+        (f2.left, f2.top, f2.dispose) = (5, 4, gif::DisposalMethod::Previous);
+        enc.write_frame(&f2).unwrap();
+        // Frame 3: one blue pixel at (0, 0), to show what frame 2's disposal left.
+        let mut part = vec![0, 0, 255, 255];
+        let mut f3 = gif::Frame::from_rgba(1, 1, &mut part);
+        f3.dispose = gif::DisposalMethod::Keep;
+        enc.write_frame(&f3).unwrap();
+    }
+    let a = codedcam_io::gif::read_gif(&p).unwrap();
+    assert_eq!(a.shape(), &[4, h, w, 3]);
+    let codedcam_io::Array::U8(a) = a else {
+        panic!("u8 expected")
+    };
+    let px = |t: usize, x: usize, y: usize| [a[[t, y, x, 0]], a[[t, y, x, 1]], a[[t, y, x, 2]]];
+    let in_red = |x: usize, y: usize| (2..6).contains(&x) && (1..4).contains(&y);
+    for y in 0..h {
+        for x in 0..w {
+            assert_eq!(px(0, x, y), base(x, y), "frame 0 at ({x}, {y})");
+            let red = if in_red(x, y) && x != 3 {
+                [255, 0, 0]
+            } else {
+                base(x, y)
+            };
+            assert_eq!(px(1, x, y), red, "frame 1 at ({x}, {y})");
+            // Frame 1's rectangle was cleared to black; frame 2 paints green over it.
+            let cleared = if in_red(x, y) { [0, 0, 0] } else { base(x, y) };
+            let green = (5..8).contains(&x) && (4..6).contains(&y);
+            assert_eq!(
+                px(2, x, y),
+                if green { [0, 255, 0] } else { cleared },
+                "frame 2 at ({x}, {y})"
+            );
+            let blue = (x, y) == (0, 0);
+            assert_eq!(
+                px(3, x, y),
+                if blue { [0, 0, 255] } else { cleared },
+                "frame 3 at ({x}, {y})"
+            );
+        }
+    }
+}
+
+/// A GIF that codedcam wrote reads back as the video it showed (grey, 256 levels), side by side.
+#[test]
+fn gifs_codedcam_writes_read_back_as_videos() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("two.gif");
+    let v = Array3::from_shape_fn((3, 5, 4), |(t, y, x)| {
+        ((t * 20 + y * 4 + x) % 17) as f32 / 16.0
+    });
+    codedcam_io::save_gif(&p, &[v.view(), v.view()], 10).unwrap();
+    let back = codedcam_io::load_video(&p, None).unwrap();
+    assert_eq!(back.dim(), (3, 5, 4 + GAP + 4));
+    let q = v.mapv(|x| (x * 255.0).round() / 255.0);
+    assert_eq!(back.slice(ndarray::s![.., .., ..4]), q);
+    assert_eq!(back.slice(ndarray::s![.., .., 4 + GAP..]), q);
+}

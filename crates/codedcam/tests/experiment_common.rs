@@ -90,7 +90,11 @@ fn builtin_scenes_avoid_the_dictionary_training_seeds_and_first_frames_checks_le
         first_frames(&scene, 4, 7).unwrap(),
         v.slice(ndarray::s![..4, .., ..])
     );
-    let e = first_frames(&scene, 7, 7).unwrap_err().to_string();
-    assert!(e.contains("7 frames") && e.contains("6 frames"), "{e}");
+    let e = first_frames(&scene, 7, 7).unwrap_err();
+    assert!(e.to_string().contains("at least 7 frames"), "{e}");
+    match e {
+        codedcam::Error::Shape { got, .. } => assert_eq!(got, vec![6, 9, 9]),
+        other => panic!("expected a shape error, got {other:?}"),
+    }
     assert!(first_frames(&scene, 4, 10).is_err());
 }
