@@ -191,27 +191,8 @@ fn encode_rgb(
     depth: BitDepth,
 ) -> Result<()> {
     let (h, wd, _) = frame.dim();
-    if h == 0 || wd == 0 || h > u32::MAX as usize || wd > u32::MAX as usize {
-        return Err(encoding(
-            path,
-            format!("cannot write a {wd}x{h} (W x H) PNG image: both sides must be at least 1"),
-        ));
-    }
     let data = quantize(path, frame, depth)?;
-    let mut enc = png::Encoder::new(w, wd as u32, h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(match depth {
-        BitDepth::Eight => png::BitDepth::Eight,
-        BitDepth::Sixteen => png::BitDepth::Sixteen,
-    });
-    let fail = |e: png::EncodingError| match e {
-        png::EncodingError::IoError(io) => Error::io(path, "cannot write", io),
-        other => encoding(path, format!("PNG encoder: {other}")),
-    };
-    let mut writer = enc.write_header().map_err(fail)?;
-    writer.write_image_data(&data).map_err(fail)?;
-    writer.finish().map_err(fail)?;
-    Ok(())
+    crate::png_frames::encode(path, w, (h, wd), png::ColorType::Rgb, depth, &data)
 }
 
 fn check_colour(path: &Path, video: &ArrayView4<f32>) -> Result<()> {

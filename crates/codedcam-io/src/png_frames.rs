@@ -359,16 +359,28 @@ fn encode_png(
     img: ArrayView2<f32>,
     depth: BitDepth,
 ) -> Result<()> {
-    let (h, wd) = img.dim();
+    let data = quantize(path, img, depth)?;
+    encode(path, w, img.dim(), png::ColorType::Grayscale, depth, &data)
+}
+
+/// Encodes quantised samples (`quantize`'s layout: 8-bit, or 16-bit big-endian) of an `h x wd` image as a
+/// PNG of colour type `color` (grey or RGB) into `w`.
+pub(crate) fn encode(
+    path: &Path,
+    w: &mut dyn std::io::Write,
+    (h, wd): (usize, usize),
+    color: png::ColorType,
+    depth: BitDepth,
+    data: &[u8],
+) -> Result<()> {
     if h == 0 || wd == 0 || h > u32::MAX as usize || wd > u32::MAX as usize {
         return Err(encoding(
             path,
             format!("cannot write a {wd}x{h} (W x H) PNG image: both sides must be at least 1"),
         ));
     }
-    let data = quantize(path, img, depth)?;
     let mut enc = png::Encoder::new(w, wd as u32, h as u32);
-    enc.set_color(png::ColorType::Grayscale);
+    enc.set_color(color);
     enc.set_depth(match depth {
         BitDepth::Eight => png::BitDepth::Eight,
         BitDepth::Sixteen => png::BitDepth::Sixteen,
@@ -378,7 +390,7 @@ fn encode_png(
         other => encoding(path, format!("PNG encoder: {other}")),
     };
     let mut writer = enc.write_header().map_err(fail)?;
-    writer.write_image_data(&data).map_err(fail)?;
+    writer.write_image_data(data).map_err(fail)?;
     writer.finish().map_err(fail)?;
     Ok(())
 }
