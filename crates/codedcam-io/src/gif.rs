@@ -194,7 +194,8 @@ pub fn read_gif(path: impl AsRef<Path>) -> Result<crate::Array> {
         }
         frames.extend(canvas.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]));
         match frame.dispose {
-            gif::DisposalMethod::Background => {
+            // A frame wholly right of the screen clears nothing (found by fuzzing: the slice ran backwards).
+            gif::DisposalMethod::Background if left < x_end => {
                 for y in top..y_end {
                     canvas[(y * w + left) * 4..(y * w + x_end) * 4].fill(0);
                 }
