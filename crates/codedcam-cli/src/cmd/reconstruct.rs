@@ -270,21 +270,11 @@ struct Staged {
     html: Option<PathBuf>,
 }
 
-/// Checks every output path before any work (and stages them).
-fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
-    let mut outputs = codedcam_io::atomic::Outputs::new();
-    let output = match (&a.output, &a.videos_dir) {
-        (Some(o), None) => o,
-        (_, Some(_)) => bail!(
-            "--videos-dir applies to a whole capture (a stack (N, H, W) without --index, or a folder of \
-             coded images); CODED {} is one coded image",
-            a.coded.display()
-        ),
-        (None, None) => bail!("-o OUT.npy is required"),
-    };
-    let npy = outputs
-        .file(output)
-        .with_context(|| format!("the output -o {}", output.display()))?;
+/// Stages the optional previews of a reconstruction, `--png-dir` and `--gif`, with the other outputs.
+pub(super) fn stage_previews(
+    outputs: &mut codedcam_io::atomic::Outputs,
+    a: &ReconstructArgs,
+) -> Result<(Option<PathBuf>, Option<PathBuf>)> {
     let png_dir = match &a.png_dir {
         Some(d) => Some(
             outputs
@@ -301,6 +291,25 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
         ),
         None => None,
     };
+    Ok((png_dir, gif))
+}
+
+/// Checks every output path before any work (and stages them).
+fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
+    let mut outputs = codedcam_io::atomic::Outputs::new();
+    let output = match (&a.output, &a.videos_dir) {
+        (Some(o), None) => o,
+        (_, Some(_)) => bail!(
+            "--videos-dir applies to a whole capture (a stack (N, H, W) without --index, or a folder of \
+             coded images); CODED {} is one coded image",
+            a.coded.display()
+        ),
+        (None, None) => bail!("-o OUT.npy is required"),
+    };
+    let npy = outputs
+        .file(output)
+        .with_context(|| format!("the output -o {}", output.display()))?;
+    let (png_dir, gif) = stage_previews(&mut outputs, a)?;
     let (record, html) = super::report::beside(output, a.report)?;
     let record = match a.bayer {
         Some(_) => None,

@@ -186,22 +186,7 @@ fn stage(a: &ReconstructArgs) -> Result<Staged> {
         ),
         None => None,
     };
-    let png_dir = match &a.png_dir {
-        Some(d) => Some(
-            outputs
-                .folder(d)
-                .with_context(|| format!("the output --png-dir {}", d.display()))?,
-        ),
-        None => None,
-    };
-    let gif = match &a.gif {
-        Some(g) => Some(
-            outputs
-                .file(g)
-                .with_context(|| format!("the output --gif {}", g.display()))?,
-        ),
-        None => None,
-    };
+    let (png_dir, gif) = super::reconstruct::stage_previews(&mut outputs, a)?;
     let first =
         a.output.as_ref().or(a.videos_dir.as_ref()).context(
             "a capture needs -o OUT.npy (all videos in one stack) and/or --videos-dir DIR",
