@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
-# Builds the fuzz targets and runs each for SECONDS (default 30), two at a time (the machine's 2 cores), each
+# Builds the fuzz targets and runs each for SECONDS (default 30), FUZZ_JOBS at a time (default 2, the CI
+# machine's cores), each
 # on a fresh copy of its seed corpus (seeds/TARGET, made by `cargo run -p codedcam-cli --example fuzz_seeds --
 # fuzz/seeds`) and its regressions (regressions/TARGET). Fails, listing the inputs, when any target crashes,
 # aborts, runs out of memory (libFuzzer's -rss_limit_mb=2048; the readers' own budget is 1 GiB) or takes more
 # than 30 s on one input (a loaded machine makes a wall-clock limit noisy); the inputs are kept in fuzz/artifacts/TARGET/.
 #
 #   fuzz/run.sh [SECONDS] [TARGET...]
+#
+# Each target's libFuzzer log is kept in artifacts/TARGET/run.log, and its summary line gives the executions,
+# the coverage, the wall seconds and the CPU seconds the target had (on a shared machine the two differ).
 #
 # Needs nightly Rust (`rustup toolchain list`); it builds with cargo-fuzz's flags (coverage instrumentation,
 # no sanitizer: the readers are safe Rust; debug assertions and overflow checks on), without cargo-fuzz
@@ -31,18 +35,27 @@ run_one() {
   mkdir -p "$work/corpus/$t" "artifacts/$t"
   cp seeds/"$t"/* "$work/corpus/$t/"
   [ -d "regressions/$t" ] && cp regressions/"$t"/* "$work/corpus/$t/"
-  if "$bin/$t" "$work/corpus/$t" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=30 \
-    -artifact_prefix="artifacts/$t/" >"$work/$t.log" 2>&1; then
-    echo "fuzz $t: $(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/')"
+  local start=$SECONDS status=0
+  local timer=()
+  [ -x /usr/bin/time ] && timer=(/usr/bin/time -o "$work/$t.cpu" -f '%U %S')
+  "${timer[@]}" "$bin/$t" "$work/corpus/$t" -max_total_time="$secs" \
+    -rss_limit_mb=2048 -timeout=30 -artifact_prefix="artifacts/$t/" >"$work/$t.log" 2>&1 || status=$?
+  cp "$work/$t.log" "artifacts/$t/run.log"
+  local cpu
+  cpu="$(awk '/^[0-9.]+ [0-9.]+$/ { printf "%.0f", $1 + $2 }' "$work/$t.cpu" 2>/dev/null || true)"
+  if [ "$status" -eq 0 ]; then
+    echo "fuzz $t: $(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/')," \
+      "$((SECONDS - start)) s wall, ${cpu:-?} s CPU"
   else
     echo "fuzz $t: FAILED"; grep -E 'panicked|ERROR|SUMMARY|Test unit written' "$work/$t.log" | head -8
     return 1
   fi
 }
 failed=0
-for ((i = 0; i < ${#targets[@]}; i += 2)); do
+jobs="${FUZZ_JOBS:-2}"
+for ((i = 0; i < ${#targets[@]}; i += jobs)); do
   pids=()
-  for t in "${targets[@]:i:2}"; do run_one "$t" & pids+=($!); done
+  for t in "${targets[@]:i:jobs}"; do run_one "$t" & pids+=($!); done
   for p in "${pids[@]}"; do wait "$p" || failed=1; done
 done
 exit "$failed"

@@ -557,7 +557,7 @@ fn run_reconstruct(
 
 /// The video (T, H, W) float32 from one coded image (H, W) and its mask (`codedcam reconstruct`).
 #[pyfunction]
-#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true, temporal_weight=None, preset="fast", schedule=None, bayer=None, colour_method="planes", demosaic="malvar"))]
+#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true, temporal_weight=None, preset="fast", schedule=None, bayer=None, colour_method="joint", demosaic="malvar", joint_iterations=None, joint_weight=None, chroma_factor=None))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct(
     py: Python<'_>,
@@ -579,13 +579,41 @@ fn reconstruct(
     bayer: Option<&str>,
     colour_method: &str,
     demosaic: &str,
+    joint_iterations: Option<usize>,
+    joint_weight: Option<(f32, f32)>,
+    chroma_factor: Option<f32>,
 ) -> PyResult<Py<PyAny>> {
     let colour = match bayer {
-        Some(b) => Some(codedcam::colour::ColourOptions {
-            bayer: parse(b)?,
-            method: parse(colour_method)?,
-            demosaic: parse(demosaic)?,
-        }),
+        Some(b) => {
+            let method: codedcam::colour::ColourMethod = parse(colour_method)?;
+            let given =
+                joint_iterations.is_some() || joint_weight.is_some() || chroma_factor.is_some();
+            if given && method != codedcam::colour::ColourMethod::Joint {
+                return Err(PyValueError::new_err(format!(
+                    "joint_iterations, joint_weight and chroma_factor apply to colour_method='joint' only \
+                     (got '{method}')"
+                )));
+            }
+            let mut joint = codedcam::colour::JointParams::default();
+            if let Some(n) = joint_iterations {
+                joint.iterations = n;
+            }
+            if let Some((first, last)) = joint_weight {
+                (joint.weight, joint.weight_final) = (first, last);
+            }
+            if let Some(k) = chroma_factor {
+                joint.chroma_factor = k;
+            }
+            joint
+                .validate()
+                .map_err(|e| PyValueError::new_err(format!("colour_method='joint': {e}")))?;
+            Some(codedcam::colour::ColourOptions {
+                bayer: parse(b)?,
+                method,
+                demosaic: parse(demosaic)?,
+                joint,
+            })
+        }
         None => None,
     };
     let opts = SolverOptions {

@@ -28,14 +28,20 @@ def test_colour_scenes_and_simulate_equal_the_cli(colour_sim, tmp):
         same_file(sim[name], colour_sim / f"{name}.npy", tmp)
 
 
-@pytest.mark.parametrize("solver,method,demosaic", [("gap-tv", "planes", "bilinear"), ("omp", "planes", "malvar"),
-                                                    ("gap-tv", "mosaic", "malvar")])
-def test_colour_reconstruct_and_evaluate_equal_the_cli(colour_sim, solver, method, demosaic, tmp):
+@pytest.mark.parametrize("solver,method,demosaic,joint", [
+    ("gap-tv", "planes", "bilinear", {}), ("omp", "planes", "malvar", {}), ("gap-tv", "mosaic", "malvar", {}),
+    ("omp", "joint", "malvar", {}),
+    ("gap-tv", "joint", "bilinear", dict(joint_iterations=7, joint_weight=(0.2, 0.1), chroma_factor=2.5))])
+def test_colour_reconstruct_and_evaluate_equal_the_cli(colour_sim, solver, method, demosaic, joint, tmp):
+    flags = {"joint_iterations": ["--joint-iterations", joint.get("joint_iterations")],
+             "joint_weight": ["--joint-weight", ":".join(map(str, joint.get("joint_weight", ())))],
+             "chroma_factor": ["--chroma-factor", joint.get("chroma_factor")]}
+    extra = [v for k in joint for v in flags[k]]
     run("reconstruct", colour_sim / "coded.npy", "--mask", colour_sim / "mask.npy", "--bayer", "grbg", "--solver",
-        solver, "--colour-method", method, "--demosaic", demosaic, "-q", "-o", tmp / "est.npy")
+        solver, "--colour-method", method, "--demosaic", demosaic, *extra, "-q", "-o", tmp / "est.npy")
     est = codedcam.reconstruct(codedcam.load_coded(colour_sim / "coded.npy"),
                                codedcam.load_mask(colour_sim / "mask.npy"), solver=solver, bayer="grbg",
-                               colour_method=method, demosaic=demosaic)
+                               colour_method=method, demosaic=demosaic, **joint)
     assert est.shape == (T, H, W, 3)
     same_file(est, tmp / "est.npy", tmp)
     truth = np.load(colour_sim / "truth.npy")
@@ -43,7 +49,7 @@ def test_colour_reconstruct_and_evaluate_equal_the_cli(colour_sim, solver, metho
     assert codedcam.evaluate(truth, est) == cli
 
 
-def test_colour_errors_match_the_cli(tmp):
+def test_colour_errors_match_the_cli(colour_sim, tmp):
     v = codedcam.render_scene("zoom", T, 16, 16, colour=True)
     with pytest.raises(ValueError, match="rggb"):
         codedcam.simulate(v, shutter="global", bayer="rgb")
@@ -60,6 +66,15 @@ def test_colour_errors_match_the_cli(tmp):
     with pytest.raises(ValueError, match="malvar"):
         codedcam.reconstruct(np.zeros((16, 16), np.float32), np.ones((T, 16, 16), np.uint8), solver="gap-tv",
                              bayer="rggb", demosaic="cubic")
+    with pytest.raises(ValueError, match="colour_method='joint' only"):
+        codedcam.reconstruct(np.zeros((16, 16), np.float32), np.ones((T, 16, 16), np.uint8), solver="gap-tv",
+                             bayer="rggb", colour_method="planes", chroma_factor=2.0)
+    assert "--colour-method joint only" in cli_error(
+        "reconstruct", colour_sim / "coded.npy", "--mask", colour_sim / "mask.npy", "--bayer", "rggb", "--colour-method",
+        "planes", "--chroma-factor", 2, "-o", tmp / "z.npy")
+    with pytest.raises(ValueError, match="chroma-factor"):
+        codedcam.reconstruct(np.zeros((16, 16), np.float32), np.ones((T, 16, 16), np.uint8), solver="gap-tv",
+                             bayer="rggb", chroma_factor=-1.0)
 
 
 def test_dask_colour_equals_the_in_process_result(colour_sim):

@@ -17,7 +17,10 @@
 //!   own sub-mask; each is reconstructed alone with the chosen solver, and the four half-resolution videos
 //!   are interleaved back into the mosaicked video;
 //! * [`ColourMethod::Mosaic`]: the solver runs once on the whole full-resolution mosaicked plane with the
-//!   full mask (for OMP the patch dictionary sees CFA-mosaicked patches), recovering the mosaicked video.
+//!   full mask (for OMP the patch dictionary sees CFA-mosaicked patches), recovering the mosaicked video;
+//! * [`ColourMethod::Joint`]: the planes route, demosaicked, then refined on the full-resolution colour video
+//!   by GAP with a luminance–chrominance TV prior through the whole forward model ([`joint`]), which lends
+//!   each channel the detail the others recovered.
 //!
 //! Demosaicking ([`demosaic`]): bilinear interpolation, or the gradient-corrected linear interpolation of
 //! Malvar, He and Cutler ("High-quality linear interpolation for demosaicing of Bayer-patterned color
@@ -43,6 +46,10 @@ use crate::video::Video;
 use crate::{Error, Result};
 use ndarray::{s, Array3, Array4, ArrayView2, ArrayView3, ArrayView4, Axis};
 use rayon::prelude::*;
+
+pub mod joint;
+
+pub use joint::{refine, JointParams};
 
 /// A colour video: `(T, H, W, 3)`, `f32` in `[0, 1]`, channels red, green, blue.
 pub type ColourVideo = Array4<f32>;
@@ -136,21 +143,23 @@ impl std::str::FromStr for Bayer {
 /// ```
 /// use codedcam::colour::ColourMethod;
 /// assert_eq!("planes".parse::<ColourMethod>().unwrap(), ColourMethod::Planes);
-/// assert_eq!(ColourMethod::default(), ColourMethod::Planes);
+/// assert_eq!(ColourMethod::default(), ColourMethod::Joint);
 /// ```
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
 )]
 #[serde(rename_all = "lowercase")]
 pub enum ColourMethod {
-    /// Each Bayer sub-lattice reconstructed alone as a half-resolution coded image, then interleaved (the
-    /// default: far better on the colour scenes, see the README).
-    #[default]
+    /// Each Bayer sub-lattice reconstructed alone as a half-resolution coded image, then interleaved.
     Planes,
     /// The whole mosaicked plane reconstructed at full resolution. The solvers' priors (TV, grey patch
     /// dictionaries) take the CFA's colour modulation for detail to remove, so this is worse unless the prior
     /// was made for mosaicked video (e.g. a dictionary trained on CFA-mosaicked colour video).
     Mosaic,
+    /// [`ColourMethod::Planes`], demosaicked, then the joint refinement of [`joint`] (the default: the best
+    /// on the colour scenes, see the README).
+    #[default]
+    Joint,
 }
 
 impl ColourMethod {
@@ -163,6 +172,7 @@ impl ColourMethod {
         match self {
             ColourMethod::Planes => "planes",
             ColourMethod::Mosaic => "mosaic",
+            ColourMethod::Joint => "joint",
         }
     }
 }
@@ -176,15 +186,19 @@ impl std::fmt::Display for ColourMethod {
 impl std::str::FromStr for ColourMethod {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        [ColourMethod::Planes, ColourMethod::Mosaic]
-            .into_iter()
-            .find(|m| m.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| {
-                Error::param(
-                    "colour_method",
-                    format!("unknown colour method '{s}': expected planes or mosaic"),
-                )
-            })
+        [
+            ColourMethod::Planes,
+            ColourMethod::Mosaic,
+            ColourMethod::Joint,
+        ]
+        .into_iter()
+        .find(|m| m.name().eq_ignore_ascii_case(s))
+        .ok_or_else(|| {
+            Error::param(
+                "colour_method",
+                format!("unknown colour method '{s}': expected planes, mosaic or joint"),
+            )
+        })
     }
 }
 
@@ -539,20 +553,23 @@ fn interleave(planes: &[Video], (t, h, w): (usize, usize, usize)) -> Video {
 /// ```
 /// use codedcam::colour::{Bayer, ColourMethod, ColourOptions, Demosaic};
 /// let o = ColourOptions::new(Bayer::Rggb);
-/// assert_eq!((o.method, o.demosaic), (ColourMethod::Planes, Demosaic::Malvar));
+/// assert_eq!((o.method, o.demosaic), (ColourMethod::Joint, Demosaic::Malvar));
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ColourOptions {
     /// The sensor's Bayer pattern.
     pub bayer: Bayer,
-    /// Per-sub-lattice planes or the whole mosaicked plane.
+    /// Per-sub-lattice planes, the whole mosaicked plane, or planes then the joint refinement.
     pub method: ColourMethod,
     /// The demosaicking of the recovered mosaicked frames.
     pub demosaic: Demosaic,
+    /// The joint refinement's settings (used by [`ColourMethod::Joint`] only).
+    #[serde(default)]
+    pub joint: JointParams,
 }
 
 impl ColourOptions {
-    /// The defaults for a pattern: [`ColourMethod::Planes`] and [`Demosaic::Malvar`].
+    /// The defaults for a pattern: [`ColourMethod::Joint`], [`Demosaic::Malvar`], [`JointParams::default`].
     ///
     /// ```
     /// assert_eq!(codedcam::colour::ColourOptions::new(codedcam::colour::Bayer::Gbrg).bayer.name(), "gbrg");
@@ -562,6 +579,7 @@ impl ColourOptions {
             bayer,
             method: ColourMethod::default(),
             demosaic: Demosaic::default(),
+            joint: JointParams::default(),
         }
     }
 }
@@ -599,23 +617,50 @@ pub fn reconstruct(
         return Err(Error::shape("coded image vs mask", &[h, w], coded.shape()));
     }
     check_plane_size("coded image", h, w)?;
+    if colour.method == ColourMethod::Joint {
+        colour.joint.validate()?;
+    }
+    // Progress: OMP reports patches, the others iterations; the joint refinement's iterations come last.
+    let joint_iters = if colour.method == ColourMethod::Joint {
+        colour.joint.iterations
+    } else {
+        0
+    };
+    let per_run = std::sync::atomic::AtomicUsize::new(0);
+    let runs = if colour.method == ColourMethod::Mosaic {
+        1
+    } else {
+        4
+    };
     let (mosaicked, infos) = match colour.method {
         ColourMethod::Mosaic => {
-            let (v, info) =
-                method::reconstruct(solver, mask, coded, dict, options, None, observer)?;
+            let scaled = observer.map(|o| {
+                let per_run = &per_run;
+                move |p: SolverProgress| {
+                    per_run.store(p.total, std::sync::atomic::Ordering::Relaxed);
+                    o(SolverProgress {
+                        total: p.total + joint_iters,
+                        ..p
+                    })
+                }
+            });
+            let obs = scaled.as_ref().map(|f| f as SolverObserver<'_>);
+            let (v, info) = method::reconstruct(solver, mask, coded, dict, options, None, obs)?;
             (v, vec![info])
         }
-        ColourMethod::Planes => {
+        ColourMethod::Planes | ColourMethod::Joint => {
             let mut planes = Vec::with_capacity(4);
             let mut infos = Vec::with_capacity(4);
             for (k, &(dy, dx)) in SUBLATTICES.iter().enumerate() {
                 let sub = sub_mask(mask, (dy, dx));
                 let sub_coded = coded.slice(s![dy..;2, dx..;2]).to_owned();
                 let scaled = observer.map(|o| {
+                    let per_run = &per_run;
                     move |p: SolverProgress| {
+                        per_run.store(p.total, std::sync::atomic::Ordering::Relaxed);
                         o(SolverProgress {
                             done: k * p.total + p.done,
-                            total: 4 * p.total,
+                            total: 4 * p.total + joint_iters,
                             stage: p.stage,
                         })
                     }
@@ -636,6 +681,22 @@ pub fn reconstruct(
         }
     };
     let mut video = demosaic_video(colour.bayer, colour.demosaic, mosaicked.view());
+    if colour.method == ColourMethod::Joint {
+        video.mapv_inplace(|v| v.clamp(0.0, 1.0));
+        let done_before = runs * per_run.load(std::sync::atomic::Ordering::Relaxed);
+        let joint_obs = observer.map(|o| {
+            move |i: usize| {
+                o(SolverProgress {
+                    done: done_before + i,
+                    total: done_before + joint_iters,
+                    stage: "joint colour refinement",
+                })
+            }
+        });
+        let obs = joint_obs.as_ref().map(|f| f as &(dyn Fn(usize) + Sync));
+        let refine_run = || refine(colour.bayer, mask, coded, video.view(), &colour.joint, obs);
+        video = method::with_threads(options.threads, refine_run)?;
+    }
     if options.clip {
         video.mapv_inplace(|v| v.clamp(0.0, 1.0));
     }

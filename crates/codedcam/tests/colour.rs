@@ -237,3 +237,114 @@ fn bad_colour_inputs_are_clear_errors() {
     .unwrap_err();
     assert!(e.to_string().contains("(8, 8)"), "{e}");
 }
+
+/// `‖y − Φ C(x)‖ / ‖y‖`: how far a colour estimate is from explaining the coded image.
+fn colour_residual(sim: &codedcam::colour::ColourSimulation, est: &Array4<f32>) -> f64 {
+    let op = sim.mask.operator().unwrap();
+    let y = &sim.capture.coded;
+    let ax = op
+        .apply(mosaic(Bayer::Rggb, est.view()).unwrap().view())
+        .unwrap();
+    let num: f64 = y
+        .iter()
+        .zip(ax.iter())
+        .map(|(&a, &b)| ((a - b) as f64).powi(2))
+        .sum();
+    let den: f64 = y.iter().map(|&a| (a as f64).powi(2)).sum();
+    (num / den).sqrt()
+}
+
+#[test]
+fn the_joint_refinement_beats_the_planes_explains_the_capture_and_ignores_threads() {
+    let sim = colour_capture(ShutterKind::PixelBump);
+    let run = |method, iterations, threads| {
+        let mut colour = ColourOptions {
+            method,
+            ..ColourOptions::new(Bayer::Rggb)
+        };
+        colour.joint.iterations = iterations;
+        let opts = SolverOptions {
+            threads,
+            ..SolverOptions::default()
+        };
+        reconstruct(
+            &colour,
+            Solver::GapTv3,
+            &sim.mask,
+            sim.capture.coded.view(),
+            None,
+            &opts,
+            None,
+        )
+        .unwrap()
+        .0
+    };
+    let psnr = |est: &Array4<f32>| {
+        codedcam::metric::evaluate_colour(sim.truth.view(), est.view())
+            .unwrap()
+            .psnr
+    };
+    let planes = run(ColourMethod::Planes, 30, None);
+    let joint = run(ColourMethod::Joint, 30, None);
+    assert_eq!(joint.dim(), sim.truth.dim());
+    let (p, j) = (psnr(&planes), psnr(&joint));
+    assert!(j > p + 1.0, "joint {j:.2} vs planes {p:.2} dB");
+    // GAP keeps the estimate consistent with the measurements while the prior moves the unmeasured
+    // channels: the joint estimate still explains the coded image to within 1 %, like the planes' solvers.
+    let (rp, rj) = (
+        colour_residual(&sim, &planes),
+        colour_residual(&sim, &joint),
+    );
+    assert!(
+        rj < 0.01 && rp < 0.01,
+        "residual joint {rj:.4}, planes {rp:.4}"
+    );
+    // No iterations: the planes route exactly. Any number of threads: the same bits.
+    assert_eq!(run(ColourMethod::Joint, 0, None), planes);
+    assert_eq!(run(ColourMethod::Joint, 30, Some(1)), joint);
+}
+
+#[test]
+fn joint_settings_out_of_range_are_refused_before_any_work() {
+    let sim = colour_capture(ShutterKind::PixelBump);
+    for (joint, flag) in [
+        (
+            codedcam::colour::JointParams {
+                chroma_factor: f32::NAN,
+                ..Default::default()
+            },
+            "chroma-factor",
+        ),
+        (
+            codedcam::colour::JointParams {
+                weight: 0.1,
+                weight_final: 0.2,
+                ..Default::default()
+            },
+            "joint-weight-final",
+        ),
+        (
+            codedcam::colour::JointParams {
+                iterations: 1 << 40,
+                ..Default::default()
+            },
+            "joint-iterations",
+        ),
+    ] {
+        let colour = ColourOptions {
+            joint,
+            ..ColourOptions::new(Bayer::Rggb)
+        };
+        let e = reconstruct(
+            &colour,
+            Solver::Omp,
+            &sim.mask,
+            sim.capture.coded.view(),
+            None,
+            &SolverOptions::default(),
+            None,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains(flag), "{e}");
+    }
+}

@@ -1,7 +1,7 @@
 use crate::{dictfile, input};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use codedcam::colour::{Bayer, ColourMethod, ColourOptions, Demosaic};
+use codedcam::colour::{Bayer, ColourMethod, ColourOptions, Demosaic, JointParams};
 use codedcam::solve::method::{
     self, Preset, Solver, SolverInfo, SolverOptions, SolverProgress, WarmStart,
 };
@@ -148,10 +148,23 @@ pub struct ReconstructArgs {
     #[arg(long, value_name = "PATTERN", value_parser = |s: &str| s.parse::<Bayer>())]
     pub bayer: Option<Bayer>,
     /// With --bayer: planes = each Bayer sub-lattice alone, a half-resolution coded image with its own
-    /// sub-mask (far better on colour scenes); mosaic = the solver on the whole full-resolution mosaicked plane
+    /// sub-mask, then demosaicked; joint = planes, then GAP on the full-resolution colour video with a
+    /// luminance-chrominance spatio-temporal TV prior (the best on colour scenes); mosaic = the solver on the
+    /// whole full-resolution mosaicked plane
     #[arg(long, value_name = "M", requires = "bayer", default_value_t = ColourMethod::default(),
           value_parser = |s: &str| s.parse::<ColourMethod>())]
     colour_method: ColourMethod,
+    /// With --colour-method joint: GAP iterations of the joint refinement (0 = none) [default: 30]
+    #[arg(long, value_name = "N", requires = "bayer")]
+    joint_iterations: Option<usize>,
+    /// With --colour-method joint: the luminance TV weight of its first and last iterations, FIRST:LAST
+    /// (falling geometrically; higher smooths more) [default: 0.15:0.05]
+    #[arg(long, value_name = "FIRST:LAST", requires = "bayer")]
+    joint_weight: Option<String>,
+    /// With --colour-method joint: the chrominance TV weight as a multiple of the luminance one (1 = all
+    /// components alike; higher lends each channel more of the others' detail) [default: 4]
+    #[arg(long, value_name = "K", requires = "bayer")]
+    chroma_factor: Option<f32>,
     /// With --bayer: the demosaicking of the recovered mosaicked frames: malvar (Malvar-He-Cutler
     /// gradient-corrected linear) or bilinear
     #[arg(long, value_name = "D", requires = "bayer", default_value_t = Demosaic::default(),
@@ -467,6 +480,9 @@ fn setup(
         _ => None,
     };
     let schedule = a.schedule.as_deref().map(parse_schedule).transpose()?;
+    if a.bayer.is_some() {
+        joint_params(a)?;
+    }
     if schedule.is_some() && solver != Solver::Desci {
         bail!("--schedule applies to --solver desci only (got --solver {solver})");
     }
@@ -526,6 +542,7 @@ fn run_one(
             bayer,
             method: a.colour_method,
             demosaic: a.demosaic,
+            joint: joint_params(a)?,
         };
         let (estimate, infos) = codedcam::parallel::with_threads(threads, || {
             codedcam::colour::reconstruct(
@@ -705,6 +722,41 @@ pub(super) fn estimate_memory(
 }
 
 /// Parses `--schedule GREY:ITERATIONS,...`.
+/// The joint colour refinement's settings from `--joint-iterations`, `--joint-weight` and
+/// `--chroma-factor` (refused with another colour method), checked.
+fn joint_params(a: &ReconstructArgs) -> Result<JointParams> {
+    let given =
+        a.joint_iterations.is_some() || a.joint_weight.is_some() || a.chroma_factor.is_some();
+    if given && a.colour_method != ColourMethod::Joint {
+        bail!(
+            "--joint-iterations, --joint-weight and --chroma-factor apply to --colour-method joint only \
+             (got --colour-method {})",
+            a.colour_method
+        );
+    }
+    let mut p = JointParams::default();
+    if let Some(n) = a.joint_iterations {
+        p.iterations = n;
+    }
+    if let Some(w) = &a.joint_weight {
+        let (first, last) = w
+            .split_once(':')
+            .with_context(|| format!("--joint-weight: '{w}' is not FIRST:LAST (e.g. 0.15:0.05)"))?;
+        let num = |v: &str| -> Result<f32> {
+            v.trim()
+                .parse()
+                .with_context(|| format!("--joint-weight: '{v}' is not a number"))
+        };
+        (p.weight, p.weight_final) = (num(first)?, num(last)?);
+    }
+    if let Some(k) = a.chroma_factor {
+        p.chroma_factor = k;
+    }
+    p.validate()
+        .map_err(|e| anyhow::anyhow!("--colour-method joint: {e}"))?;
+    Ok(p)
+}
+
 fn parse_schedule(s: &str) -> Result<Vec<(f32, usize)>> {
     s.split(',')
         .map(|stage| {

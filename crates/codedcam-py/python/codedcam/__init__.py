@@ -203,14 +203,19 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
                 tv_weight_final: Optional[float] = None, threads: Optional[int] = None,
                 clip: bool = _CLIP, temporal_weight: Optional[float] = None, preset: str = "fast",
                 schedule: Optional[List[Tuple[float, int]]] = None, bayer: Optional[str] = None,
-                colour_method: str = "planes", demosaic: str = "malvar") -> np.ndarray:
+                colour_method: str = "joint", demosaic: str = "malvar", joint_iterations: Optional[int] = None,
+                joint_weight: Optional[Tuple[float, float]] = None,
+                chroma_factor: Optional[float] = None) -> np.ndarray:
     """The video ``(T, H, W)`` ``float32`` from one coded image ``(H, W)`` ``float32`` and its mask
     ``(T, H, W)`` (``codedcam reconstruct``).
 
     With ``bayer`` the coded image is a colour capture through that Bayer pattern and the result is a colour
     video ``(T, H, W, 3)`` (``codedcam reconstruct --bayer``): ``colour_method`` ``"planes"`` (each Bayer
     sub-lattice reconstructed alone) or ``"mosaic"`` (the whole mosaicked plane), then every frame
-    demosaicked by ``demosaic`` ``"malvar"`` (Malvar-He-Cutler) or ``"bilinear"``.
+    demosaicked by ``demosaic`` ``"malvar"`` (Malvar-He-Cutler) or ``"bilinear"``; ``"joint"`` (the
+    default) is ``"planes"`` followed by GAP on the full-resolution colour video with a luminance-chrominance
+    TV prior: ``joint_iterations`` (30), ``joint_weight`` ``(first, last)`` luminance TV weights (0.15, 0.05)
+    and ``chroma_factor`` (4, the chrominance weight over the luminance one).
 
     ``solver``: ``"omp"`` (the paper's per-patch OMP over ``dictionary`` ``(K, T, M, M)``; default the
     built-in dictionary for the mask's T), ``"gap-tv"``, ``"thin-out"`` (thin-out mask), ``"flexible-voxels"``
@@ -235,7 +240,8 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
                           stride=stride, iterations=iterations, tv_weight=tv_weight,
                           tv_weight_final=tv_weight_final, threads=threads, clip=clip,
                           temporal_weight=temporal_weight, preset=preset, schedule=schedule, bayer=bayer,
-                          colour_method=colour_method, demosaic=demosaic)
+                          colour_method=colour_method, demosaic=demosaic, joint_iterations=joint_iterations,
+                          joint_weight=joint_weight, chroma_factor=chroma_factor)
 
 
 def reconstruct_tile(coded: np.ndarray, mask: np.ndarray, origin: Tuple[int, int], image: Tuple[int, int],

@@ -25,8 +25,10 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
                 tv_weight: Optional[float] = None, tv_weight_final: Optional[float] = None,
                 threads: Optional[int] = None, clip: bool = True, temporal_weight: Optional[float] = None,
                 preset: str = "fast", schedule: Optional[List[Tuple[float, int]]] = None,
-                bayer: Optional[str] = None, colour_method: str = "planes",
-                demosaic: str = "malvar") -> np.ndarray: ...
+                bayer: Optional[str] = None, colour_method: str = "joint",
+                demosaic: str = "malvar", joint_iterations: Optional[int] = None,
+                joint_weight: Optional[Tuple[float, float]] = None,
+                chroma_factor: Optional[float] = None) -> np.ndarray: ...
 def reconstruct_tile(coded: np.ndarray, mask: np.ndarray, origin: Tuple[int, int], image: Tuple[int, int],
                      dictionary: Optional[np.ndarray] = None, *, solver: str = "omp", sparsity: int = 10,
                      tolerance: float = 1e-3, stride: int = 1, threads: Optional[int] = None,

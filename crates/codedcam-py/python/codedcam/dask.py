@@ -136,7 +136,9 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
                 tv_weight: Optional[float] = None, tv_weight_final: Optional[float] = None,
                 threads: Optional[int] = 1, clip: bool = codedcam._CLIP, temporal_weight: Optional[float] = None,
                 preset: str = "fast", schedule: Optional[List[Tuple[float, int]]] = None,
-                bayer: Optional[str] = None, colour_method: str = "planes", demosaic: str = "malvar") -> da.Array:
+                bayer: Optional[str] = None, colour_method: str = "joint", demosaic: str = "malvar",
+                joint_iterations: Optional[int] = None, joint_weight: Optional[Tuple[float, float]] = None,
+                chroma_factor: Optional[float] = None) -> da.Array:
     """Reconstructs every coded image of ``coded`` ``(N, H, W)`` ``float32`` (a Dask array, or a NumPy array
     taken as one chunk per image) through ``mask`` ``(T, H, W)``, lazily: a Dask array ``(N, T, H, W)``
     ``float32`` (``layout="stack"``) or ``(N*T, H, W)`` (``layout="flat"``, the videos one after the other),
@@ -209,7 +211,8 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
         options.update(iterations=iterations, tv_weight=tv_weight, tv_weight_final=tv_weight_final,
                        temporal_weight=temporal_weight, preset=preset, schedule=schedule)
     if bayer is not None:
-        options.update(bayer=bayer, colour_method=colour_method, demosaic=demosaic)
+        options.update(bayer=bayer, colour_method=colour_method, demosaic=demosaic,
+                       joint_iterations=joint_iterations, joint_weight=joint_weight, chroma_factor=chroma_factor)
         out = coded.map_blocks(
             _colour_task, dtype=np.float32, new_axis=[1, 4],
             chunks=(coded.chunks[0], (t,), (h,), (w,), (3,)), meta=np.empty((0, 0, 0, 0, 0), np.float32),

@@ -473,7 +473,7 @@ pub const DESCI_FAST_SCHEDULE: [(f32, usize); 4] = [(25.0, 10), (12.0, 10), (6.0
 pub type SolverObserver<'a> = &'a (dyn Fn(SolverProgress) + Sync);
 
 /// Runs `f` on a pool of `threads` threads (`None`: the current pool).
-fn with_threads<R: Send>(
+pub(crate) fn with_threads<R: Send>(
     threads: Option<usize>,
     f: impl FnOnce() -> Result<R> + Send,
 ) -> Result<R> {
