@@ -99,6 +99,72 @@ fn a_colour_round_trip_beats_its_floor_and_writes_colour_outputs() {
 }
 
 #[test]
+fn on_a_shifting_mask_the_default_colour_pipeline_with_omp_beats_the_plain_one_by_3_db() {
+    // A CACTI shifting mask (one random half-open frame rolled right by t columns in sub-frame t), where
+    // GAP-TV is at home: OMP per plane alone is about 2 dB above the plain pipeline, the joint refinement
+    // (the default colour method) lifts it past 3 dB.
+    let dir = tempfile::tempdir().unwrap();
+    let (t, n) = (9, 64);
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let base: Vec<u8> = (0..n * n)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 63) as u8
+        })
+        .collect();
+    let mask = Array3::from_shape_fn((t, n, n), |(k, y, x)| base[y * n + (x + n - k % n) % n]);
+    let mask_path = dir.path().join("shift.npy");
+    codedcam_io::save_npy(&mask_path, &mask).unwrap();
+    let sim = dir.path().join("sim");
+    ok(&codedcam(&[
+        "simulate",
+        "scene:rotate:9x64x64:11",
+        "--bayer",
+        "rggb",
+        "--mask",
+        p(&mask_path),
+        "-o",
+        p(&sim),
+    ]));
+    let run = |name: &str, flags: &[&str]| {
+        let out = dir.path().join(format!("{name}.npy"));
+        let (coded, m) = (sim.join("coded.npy"), sim.join("mask.npy"));
+        let mut args = vec![
+            "reconstruct",
+            p(&coded),
+            "--mask",
+            p(&m),
+            "--bayer",
+            "rggb",
+            "-q",
+        ];
+        args.extend_from_slice(flags);
+        args.extend_from_slice(&["-o", p(&out)]);
+        ok(&codedcam(&args));
+        eval_psnr(&sim.join("truth.npy"), &out)
+    };
+    let plain = run(
+        "plain",
+        &[
+            "--solver",
+            "gap-tv",
+            "--colour-method",
+            "planes",
+            "--demosaic",
+            "bilinear",
+        ],
+    );
+    let planes = run("planes", &["--solver", "omp", "--colour-method", "planes"]);
+    let joint = run("joint", &["--solver", "omp"]);
+    assert!(
+        joint > plain + 3.0 && joint > planes + 1.0,
+        "OMP joint {joint:.2} dB, OMP planes {planes:.2} dB, plain {plain:.2} dB"
+    );
+}
+
+#[test]
 fn colour_flags_refuse_bad_inputs_cleanly_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");

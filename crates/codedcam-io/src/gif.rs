@@ -116,6 +116,12 @@ pub fn encode_gif(
     Ok(())
 }
 
+/// One decoded frame: its disposal and its RGBA pixels (its own rectangle).
+struct Frame<'a> {
+    dispose: gif::DisposalMethod,
+    buffer: &'a [u8],
+}
+
 /// Reads an animated (or still) GIF as a video: `(T, H, W)` `u8` when every pixel of every frame is grey
 /// (R = G = B, as the GIFs [`write_gif`] writes), otherwise `(T, H, W, 3)` RGB. Frames are composited as a
 /// browser shows them: each frame paints its rectangle over the previous picture (transparent pixels keep
@@ -138,6 +144,10 @@ pub fn read_gif(path: impl AsRef<Path>) -> Result<crate::Array> {
     let path = path.as_ref();
     crate::require_regular(path)?;
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, "cannot open", e))?;
+    let file_len = file
+        .metadata()
+        .map_err(|e| Error::io(path, "cannot read the metadata of", e))?
+        .len();
     let mut options = gif::DecodeOptions::new();
     options.set_color_output(gif::ColorOutput::RGBA);
     // One frame's RGBA buffer may not exceed what the limits allow for one array.
@@ -161,26 +171,63 @@ pub fn read_gif(path: impl AsRef<Path>) -> Result<crate::Array> {
     let mut canvas = limits::try_zeroed(path, h * w * 4)?;
     let mut frames: Vec<u8> = Vec::new();
     let mut t = 0usize;
-    while let Some(frame) = dec
-        .read_next_frame()
-        .map_err(|e| decoding(path, format!("frame {t}: {e}")))?
-    {
+    // The decoding buffer of the current frame (RGBA of its own rectangle, which may be far larger than the
+    // screen: a 400-byte GIF can declare a 65535 x 65535 frame). Its size is checked against the budget
+    // before it is allocated (found by fuzzing: the decoder took 4 GB for such a frame).
+    let mut buffer: Vec<u8> = Vec::new();
+    loop {
+        let Some(info) = dec
+            .next_frame_info()
+            .map_err(|e| decoding(path, format!("frame {t}: {e}")))?
+        else {
+            break;
+        };
+        let (left, top) = (usize::from(info.left), usize::from(info.top));
+        let (fw, fh) = (usize::from(info.width), usize::from(info.height));
+        let dispose = info.dispose;
+        // LZW data cannot decode to more than 4096 pixels per code, nor hold a code in fewer than 2 bits: a
+        // rectangle with more pixels than 4 codes per byte of the file could give is a bomb, not a picture.
+        if (fw * fh) as u128 > u128::from(file_len) * 4 * 4096 {
+            return Err(decoding(
+                path,
+                format!(
+                    "frame {t} declares {fw}x{fh} pixels, more than the {file_len} bytes of the file \
+                     could hold"
+                ),
+            ));
+        }
         let need = (t as u64 + 1) * (h * w * 3) as u64;
         limits::check_shape(path, &[t as u64 + 1, h as u64, w as u64, 3], 1)?;
         limits::check_memory(
             path,
-            &format!("decoding {} frames of {w}x{h} pixels", t + 1),
-            u128::from(need) + (h * w * 8) as u128,
+            &format!(
+                "decoding {} frames of {w}x{h} pixels (frame {t}: a {fw}x{fh} rectangle)",
+                t + 1
+            ),
+            u128::from(need) + (h * w * 8) as u128 + (fw * fh * 4) as u128,
         )?;
         frames
             .try_reserve(h * w * 3)
             .map_err(|_| crate::error::limits(path, "out of memory decoding its frames"))?;
-        let saved = (frame.dispose == gif::DisposalMethod::Previous).then(|| canvas.clone());
-        let (left, top) = (usize::from(frame.left), usize::from(frame.top));
-        let (fw, fh) = (usize::from(frame.width), usize::from(frame.height));
-        if frame.buffer.len() < fw * fh * 4 {
-            return Err(decoding(path, format!("frame {t}: truncated pixel data")));
+        let size = dec.buffer_size();
+        if size < fw * fh * 4 {
+            return Err(decoding(
+                path,
+                format!("frame {t}: unexpected pixel layout"),
+            ));
         }
+        buffer.clear();
+        buffer
+            .try_reserve_exact(size)
+            .map_err(|_| crate::error::limits(path, "out of memory decoding its frames"))?;
+        buffer.resize(size, 0);
+        dec.read_into_buffer(&mut buffer)
+            .map_err(|e| decoding(path, format!("frame {t}: {e}")))?;
+        let frame = Frame {
+            dispose,
+            buffer: &buffer,
+        };
+        let saved = (frame.dispose == gif::DisposalMethod::Previous).then(|| canvas.clone());
         // The part of the frame's rectangle that lies on the screen.
         let (x_end, y_end) = ((left + fw).min(w), (top + fh).min(h));
         for y in top..y_end {

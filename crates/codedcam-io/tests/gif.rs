@@ -151,3 +151,32 @@ fn gifs_codedcam_writes_read_back_as_videos() {
     assert_eq!(back.slice(ndarray::s![.., .., ..4]), q);
     assert_eq!(back.slice(ndarray::s![.., .., 4 + GAP..]), q);
 }
+
+/// A few hundred bytes that declare a 65535 x 65535 frame (16 GiB of RGBA) are refused before the frame
+/// is allocated: LZW data cannot decode to more than 4096 pixels per code (found by fuzzing, where such a
+/// 404-byte file took the decoder to 4 GB).
+#[test]
+fn a_tiny_gif_declaring_a_huge_frame_is_refused_before_allocating_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bomb.gif");
+    let mut g = b"GIF89a".to_vec();
+    g.extend_from_slice(&[8, 0, 6, 0, 0x80, 0, 0]); // 8 x 6 screen, a global table of 2 colours
+    g.extend_from_slice(&[0, 0, 0, 255, 255, 255]);
+    g.extend_from_slice(&[0x2c, 0, 0, 0, 0, 0xff, 0xff, 0xff, 0xff, 0]); // a 65535 x 65535 frame at (0, 0)
+    g.push(2); // LZW minimum code size
+    g.push(200);
+    g.extend((0..200).map(|i| (i * 37 % 251) as u8));
+    g.extend_from_slice(&[0, 0x3b]);
+    std::fs::write(&p, &g).unwrap();
+    let e = codedcam_io::gif::read_gif(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("frame 0 declares 65535x65535 pixels") && e.contains("bomb.gif"),
+        "{e}"
+    );
+    // The same screen with an honest 8 x 6 frame of the same data is not refused for its size.
+    g[24..28].copy_from_slice(&[8, 0, 6, 0]);
+    std::fs::write(&p, &g).unwrap();
+    if let Err(e) = codedcam_io::gif::read_gif(&p) {
+        assert!(!e.to_string().contains("declares"), "{e}");
+    }
+}

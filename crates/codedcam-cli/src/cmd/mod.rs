@@ -66,7 +66,7 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Reconstruct the high-speed video from a coded image: per-patch OMP over a dictionary, or GAP-TV
     #[command(after_help = crate::cmd::EXIT_CODES)]
-    Reconstruct(reconstruct::ReconstructArgs),
+    Reconstruct(Box<reconstruct::ReconstructArgs>),
     /// Compare an estimated video with the ground truth: PSNR, SSIM, RMSE.
     #[command(after_help = crate::cmd::EXIT_CODES)]
     Eval(eval::EvalArgs),
@@ -113,7 +113,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Mask(c) => mask::run(c),
         Command::Simulate(a) => simulate::run(a).map(|_| ExitCode::SUCCESS),
-        Command::Reconstruct(a) => reconstruct::run(a).map(|_| ExitCode::SUCCESS),
+        Command::Reconstruct(a) => reconstruct::run(*a).map(|_| ExitCode::SUCCESS),
         Command::Eval(a) => eval::run(a).map(|_| ExitCode::SUCCESS),
         Command::Scene(a) => scene::run(a).map(|_| ExitCode::SUCCESS),
         Command::Dict(c) => dict::run(c).map(|_| ExitCode::SUCCESS),
