@@ -175,13 +175,10 @@ pub fn read_gif(path: impl AsRef<Path>) -> Result<crate::Array> {
     // screen: a 400-byte GIF can declare a 65535 x 65535 frame). Its size is checked against the budget
     // before it is allocated (found by fuzzing: the decoder took 4 GB for such a frame).
     let mut buffer: Vec<u8> = Vec::new();
-    loop {
-        let Some(info) = dec
-            .next_frame_info()
-            .map_err(|e| decoding(path, format!("frame {t}: {e}")))?
-        else {
-            break;
-        };
+    while let Some(info) = dec
+        .next_frame_info()
+        .map_err(|e| decoding(path, format!("frame {t}: {e}")))?
+    {
         let (left, top) = (usize::from(info.left), usize::from(info.top));
         let (fw, fh) = (usize::from(info.width), usize::from(info.height));
         let dispose = info.dispose;
