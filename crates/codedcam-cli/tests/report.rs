@@ -219,6 +219,100 @@ fn reconstruct_report_without_truth_leaves_the_error_panel_out() {
     assert!(both.contains("OMP") && both.contains("GAP-TV"));
 }
 
+/// The first frame of the page's first inline GIF, as RGB.
+fn first_gif_frame(html: &str) -> image::RgbImage {
+    let tag = img_tags(html)[0];
+    let b64 = tag
+        .split(";base64,")
+        .nth(1)
+        .unwrap()
+        .split('"')
+        .next()
+        .unwrap();
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(b64)
+        .unwrap();
+    image::load_from_memory(&bytes).unwrap().to_rgb8()
+}
+
+#[test]
+fn colour_reconstruct_report_shows_the_colour_video_and_with_a_truth_its_scores() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    ok(&codedcam(&[
+        "simulate",
+        "scene:mix:9x24x24:2",
+        "--bayer",
+        "rggb",
+        "--shutter",
+        "pixel-bump",
+        "--bump",
+        "2",
+        "-o",
+        p(&sim),
+    ]));
+    let out = dir.path().join("rgb.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&sim.join("coded.npy")),
+        "--mask",
+        p(&sim.join("mask.npy")),
+        "--bayer",
+        "rggb",
+        "--solver",
+        "gap-tv",
+        "-q",
+        "-o",
+        p(&out),
+        "--report",
+    ]));
+    let html = read(&dir.path().join("rgb.report.html"));
+    assert_self_contained(&html);
+    assert_eq!(decode_images(&html), [(image::ImageFormat::Gif, 24, 24)]);
+    let frame = first_gif_frame(&html);
+    assert!(
+        frame
+            .pixels()
+            .any(|p| p[0].abs_diff(p[1]) > 20 || p[1].abs_diff(p[2]) > 20),
+        "the animation is in colour"
+    );
+    for shown in ["rggb", "joint", "malvar", "chroma factor"] {
+        assert!(html.contains(shown), "the page names {shown}");
+    }
+    // The record with the truth added: `report` shows truth | estimate | error and the colour scores.
+    let record = dir.path().join("rgb.run.json");
+    let mut rec: serde_json::Value = serde_json::from_str(&read(&record)).unwrap();
+    rec["videos"][0]["truth"] = "sim/truth.npy".into();
+    std::fs::write(&record, rec.to_string()).unwrap();
+    std::fs::remove_file(dir.path().join("rgb.report.html")).unwrap();
+    ok(&codedcam(&["report", p(&record)]));
+    let page = dir
+        .path()
+        .read_dir()
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "html"))
+        .expect("a page");
+    let html = read(&page);
+    let gap = codedcam_io::gif::GAP as u32;
+    assert_eq!(
+        decode_images(&html),
+        [(image::ImageFormat::Gif, 3 * 24 + 2 * gap, 24)]
+    );
+    assert!(html.contains("<svg") && html.contains("per channel"));
+    let o = codedcam(&[
+        "eval",
+        "--colour",
+        "--json",
+        p(&sim.join("truth.npy")),
+        p(&out),
+    ]);
+    ok(&o);
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let psnr = format!("Mean PSNR {:.2} dB", m["psnr"].as_f64().unwrap());
+    assert!(html.contains(&psnr), "the caption gives {psnr}");
+}
+
 #[test]
 fn every_string_from_records_and_files_is_escaped() {
     let dir = tempfile::tempdir().unwrap();

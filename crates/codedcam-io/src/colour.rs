@@ -251,6 +251,24 @@ pub fn write_frames(dir: impl AsRef<Path>, video: ArrayView4<f32>, depth: BitDep
 /// ```
 pub fn write_gif(path: impl AsRef<Path>, videos: &[ArrayView4<f32>], delay_cs: u16) -> Result<()> {
     let path = path.as_ref();
+    atomic::write_file(path, |w| encode_gif(path, w, videos, delay_cs))
+}
+
+/// Encodes what [`write_gif`] writes into `w` (e.g. a `Vec<u8>` for an inline image); `path` only names the
+/// output in errors.
+///
+/// ```
+/// let v = ndarray::Array4::<f32>::from_elem((2, 4, 4, 3), 0.5);
+/// let mut bytes = Vec::new();
+/// codedcam_io::colour::encode_gif(std::path::Path::new("x.gif"), &mut bytes, &[v.view()], 10).unwrap();
+/// assert_eq!(&bytes[..6], b"GIF89a");
+/// ```
+pub fn encode_gif(
+    path: &Path,
+    w: &mut dyn std::io::Write,
+    videos: &[ArrayView4<f32>],
+    delay_cs: u16,
+) -> Result<()> {
     let Some(first) = videos.first() else {
         return Err(encoding(path, "no video to write"));
     };
@@ -277,37 +295,35 @@ pub fn write_gif(path: impl AsRef<Path>, videos: &[ArrayView4<f32>], delay_cs: u
             format!("a GIF is 1 to 65535 pixels a side; this one would be {width}x{h} (W x H)"),
         ));
     }
-    atomic::write_file(path, |w| {
-        let fail = |e: gif::EncodingError| match e {
-            gif::EncodingError::Io(io) => Error::io(path, "cannot write", io),
-            other => encoding(path, format!("GIF encoder: {other}")),
-        };
-        let mut enc = gif::Encoder::new(w, width as u16, h as u16, &[]).map_err(fail)?;
-        enc.set_repeat(gif::Repeat::Infinite).map_err(fail)?;
-        for k in 0..t {
-            let mut rgb = vec![255u8; width * h * 3];
-            let mut x0 = 0;
-            for v in videos {
-                let f = v.index_axis(Axis(0), k);
-                let vw = f.dim().1;
-                for y in 0..h {
-                    for x in 0..vw {
-                        for c in 0..3 {
-                            let val = f[[y, x, c]];
-                            rgb[(y * width + x0 + x) * 3 + c] = if val.is_nan() {
-                                0
-                            } else {
-                                (val.clamp(0.0, 1.0) * 255.0).round() as u8
-                            };
-                        }
+    let fail = |e: gif::EncodingError| match e {
+        gif::EncodingError::Io(io) => Error::io(path, "cannot write", io),
+        other => encoding(path, format!("GIF encoder: {other}")),
+    };
+    let mut enc = gif::Encoder::new(w, width as u16, h as u16, &[]).map_err(fail)?;
+    enc.set_repeat(gif::Repeat::Infinite).map_err(fail)?;
+    for k in 0..t {
+        let mut rgb = vec![255u8; width * h * 3];
+        let mut x0 = 0;
+        for v in videos {
+            let f = v.index_axis(Axis(0), k);
+            let vw = f.dim().1;
+            for y in 0..h {
+                for x in 0..vw {
+                    for c in 0..3 {
+                        let val = f[[y, x, c]];
+                        rgb[(y * width + x0 + x) * 3 + c] = if val.is_nan() {
+                            0
+                        } else {
+                            (val.clamp(0.0, 1.0) * 255.0).round() as u8
+                        };
                     }
                 }
-                x0 += vw + gap;
             }
-            let mut frame = gif::Frame::from_rgb_speed(width as u16, h as u16, &rgb, 10);
-            frame.delay = delay_cs;
-            enc.write_frame(&frame).map_err(fail)?;
+            x0 += vw + gap;
         }
-        Ok(())
-    })
+        let mut frame = gif::Frame::from_rgb_speed(width as u16, h as u16, &rgb, 10);
+        frame.delay = delay_cs;
+        enc.write_frame(&frame).map_err(fail)?;
+    }
+    Ok(())
 }

@@ -749,6 +749,9 @@ fn video(
     staged: Staged<'_>,
 ) -> Result<Option<Vec<FrameScore>>> {
     let path = resolve(rec, base, &v.path, staged)?;
+    if crate::load_array(&path, None)?.shape().len() == 4 {
+        return colour_video(out, v, &path, rec, base, staged);
+    }
     let est = crate::load_video(&path, None)?;
     let truth = match &v.truth {
         Some(t) => {
@@ -807,22 +810,95 @@ fn video(
     let views: Vec<_> = panels.iter().map(|p| p.view()).collect();
     let mut gif = Vec::new();
     crate::gif::encode_gif(&path, &mut gif, &views, 12)?;
-    let width = views_width(w, views.len());
+    figure(out, v, &gif, (views_width(w, views.len()), h), &caption);
+    Ok(measured)
+}
+
+/// The animated GIF `gif` of `size` (W, H) with its caption, closing the figure [`video`] opened.
+fn figure(out: &mut String, v: &VideoEntry, gif: &[u8], (width, h): (usize, usize), caption: &str) {
     // Small videos are shown enlarged (whole pixels), at least 256 pixels high where that fits.
     let scale = (256 / h.max(1)).clamp(1, 8);
     let _ = write!(
         out,
         "<img class=\"video\" src=\"{}\" width=\"{}\" height=\"{}\" alt=\"{}\">\n<figcaption>{}",
-        data_uri("image/gif", &gif),
+        data_uri("image/gif", gif),
         width * scale,
         h * scale,
         escape(&format!("{}: animation", v.title)),
-        escape(&caption)
+        escape(caption)
     );
     if let Some(s) = v.seconds {
         let _ = write!(out, " Took {s:.2} s.");
     }
     out.push_str("</figcaption>\n</figure>\n");
+}
+
+/// [`video`] for a colour video `(T, H, W, 3)`: truth | estimate | per-channel error in colour, PSNR over
+/// all channels and SSIM per channel averaged (as `eval --colour`).
+fn colour_video(
+    out: &mut String,
+    v: &VideoEntry,
+    path: &Path,
+    rec: &Path,
+    base: &Path,
+    staged: Staged<'_>,
+) -> Result<Option<Vec<FrameScore>>> {
+    let est = crate::colour::load_colour_video(path, None)?;
+    let truth = match &v.truth {
+        Some(t) => {
+            let tp = resolve(rec, base, t, staged)?;
+            let truth = crate::colour::load_colour_video(&tp, None)?;
+            if truth.dim() != est.dim() {
+                return Err(parameter(
+                    &tp,
+                    format!(
+                        "the truth is {:?} but the estimate {} is {:?} (T, H, W, 3)",
+                        truth.dim(),
+                        path.display(),
+                        est.dim()
+                    ),
+                ));
+            }
+            Some(truth)
+        }
+        None => None,
+    };
+    let (t, h, w, _) = est.dim();
+    let _ = write!(out, "<h3>{}</h3>\n<figure>\n", escape(&v.title));
+    let shown = est.mapv(|x| x.clamp(0.0, 1.0));
+    let (panels, caption, measured) = match &truth {
+        Some(truth) => {
+            let err = ndarray::Zip::from(&est)
+                .and(truth)
+                .map_collect(|&e, &g| ((e - g).abs() * ERROR_GAIN).min(1.0));
+            let m = codedcam::metric::evaluate_colour(truth.view(), est.view())
+                .map_err(|e| parameter(path, format!("measuring against the truth: {e}")))?;
+            let caption = format!(
+                "Left to right: truth, estimate, |estimate − truth| × {ERROR_GAIN} per channel (an error of {} \
+                 or more is full colour). {t} colour frames of {h} × {w} at about 8 frames/s. Mean PSNR {} dB \
+                 (over all channels), SSIM {:.4} (per channel, averaged).",
+                1.0 / ERROR_GAIN,
+                if m.psnr.is_finite() {
+                    format!("{:.2}", m.psnr)
+                } else {
+                    "∞".to_string()
+                },
+                m.ssim
+            );
+            (vec![truth.clone(), shown, err], caption, Some(scores(&m)))
+        }
+        None => (
+            vec![shown],
+            format!(
+                "The colour estimate (no ground truth). {t} frames of {h} × {w} at about 8 frames/s."
+            ),
+            None,
+        ),
+    };
+    let views: Vec<_> = panels.iter().map(|p| p.view()).collect();
+    let mut gif = Vec::new();
+    crate::colour::encode_gif(path, &mut gif, &views, 12)?;
+    figure(out, v, &gif, (views_width(w, views.len()), h), &caption);
     Ok(measured)
 }
 

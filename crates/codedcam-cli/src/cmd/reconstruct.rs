@@ -277,8 +277,7 @@ struct Staged {
     tiff: bool,
     png_dir: Option<PathBuf>,
     gif: Option<PathBuf>,
-    /// The run record (OUT.run.json; none for a colour reconstruction) and, with --report, the page
-    /// (OUT.report.html).
+    /// The run record (OUT.run.json) and, with --report, the page (OUT.report.html).
     record: Option<PathBuf>,
     html: Option<PathBuf>,
 }
@@ -324,14 +323,11 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
         .with_context(|| format!("the output -o {}", output.display()))?;
     let (png_dir, gif) = stage_previews(&mut outputs, a)?;
     let (record, html) = super::report::beside(output, a.report)?;
-    let record = match a.bayer {
-        Some(_) => None,
-        None => Some(
-            outputs
-                .file(&record)
-                .with_context(|| format!("the run record {}", record.display()))?,
-        ),
-    };
+    let record = Some(
+        outputs
+            .file(&record)
+            .with_context(|| format!("the run record {}", record.display()))?,
+    );
     let html = match html {
         Some(h) => Some(
             outputs
@@ -413,9 +409,6 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
             return super::reconstruct_capture::run(&a, capture, setup);
         }
     }
-    if a.bayer.is_some() && a.report {
-        bail!("--report shows grey videos only; it does not apply to a colour reconstruction (--bayer)");
-    }
     let staged = stage_outputs(&a)?;
     if a.bayer.is_some() && staged.tiff {
         bail!(
@@ -443,8 +436,13 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         dict,
         options,
     } = setup(&a, mask, threads)?;
-    // A colour reconstruction also holds the demosaicked video and its clipped copy, 3 channels each.
-    let held = if a.bayer.is_some() { t * 3 } else { t };
+    // A colour reconstruction also holds the demosaicked video and its clipped copy, 3 channels each; the
+    // joint refinement its colour iterate, the three opponent components and the TV's dual (3 more per voxel).
+    let held = match a.bayer {
+        Some(_) if a.colour_method == ColourMethod::Joint => t * 4,
+        Some(_) => t * 3,
+        None => t,
+    };
     estimate_memory(&a, (held, h, w), dict.as_ref(), threads, 0)?;
     if matches!(
         solver,
@@ -567,7 +565,26 @@ fn run_one(
         for info in infos {
             report(info, a.quiet);
         }
-        return write_colour_outputs(staged, &estimate);
+        let mut rec = run_record(
+            a,
+            solver,
+            mask.dim(),
+            threads,
+            started.elapsed().as_secs_f64(),
+        );
+        rec.param("Bayer pattern", bayer)
+            .param("colour method", a.colour_method)
+            .param("demosaicking", a.demosaic);
+        if a.colour_method == ColourMethod::Joint {
+            rec.param("joint iterations", colour.joint.iterations)
+                .param(
+                    "joint TV weights",
+                    format!("{}:{}", colour.joint.weight, colour.joint.weight_final),
+                )
+                .param("chroma factor", colour.joint.chroma_factor);
+        }
+        let output = a.output.as_deref().context("-o OUT.npy is required")?;
+        return write_colour_outputs(staged, &estimate, &rec, output);
     }
     let (estimate, info) = codedcam::parallel::with_threads(threads, || {
         method::reconstruct(solver, mask, coded, dict, options, None, Some(&observer))
@@ -627,9 +644,14 @@ fn report(info: SolverInfo, quiet: bool) {
     }
 }
 
-/// Writes a colour reconstruction (T, H, W, 3): `-o` as `.npy`, RGB PNG frames, a colour GIF; no run record
-/// (the report shows grey videos).
-fn write_colour_outputs(staged: Staged, video: &codedcam::colour::ColourVideo) -> Result<()> {
+/// Writes a colour reconstruction (T, H, W, 3): `-o` as `.npy`, RGB PNG frames, a colour GIF, the run record
+/// and, with --report, the page (which shows the colour video).
+fn write_colour_outputs(
+    staged: Staged,
+    video: &codedcam::colour::ColourVideo,
+    rec: &codedcam_io::report::RunRecord,
+    output: &std::path::Path,
+) -> Result<()> {
     codedcam_io::save_npy(&staged.npy, video).context("writing the output (-o)")?;
     if let Some(dir) = &staged.png_dir {
         codedcam_io::colour::write_frames(dir, video.view(), codedcam_io::BitDepth::Eight)
@@ -638,10 +660,7 @@ fn write_colour_outputs(staged: Staged, video: &codedcam::colour::ColourVideo) -
     if let Some(g) = &staged.gif {
         codedcam_io::colour::write_gif(g, &[video.view()], 8).context("writing the GIF (--gif)")?;
     }
-    staged
-        .outputs
-        .commit()
-        .context("putting the outputs in place (-o, --png-dir, --gif)")
+    write_record_and_commit(staged, rec, output)
 }
 
 /// The run record of a reconstruction (no ground truth: `eval` measures against one).
@@ -826,6 +845,16 @@ fn write_outputs(
     if let Some(g) = &staged.gif {
         codedcam_io::save_gif(g, &[video.view()], 8).context("writing the GIF (--gif)")?;
     }
+    write_record_and_commit(staged, rec, output)
+}
+
+/// Writes the run record (and the report) of a reconstruction whose outputs are staged, then puts every
+/// output in place together.
+fn write_record_and_commit(
+    staged: Staged,
+    rec: &codedcam_io::report::RunRecord,
+    output: &std::path::Path,
+) -> Result<()> {
     let base = output
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
