@@ -54,9 +54,20 @@ fn analytic_dictionaries_are_written_in_the_documented_layout() {
         codedcam_io::load_array(&b, None).unwrap().shape(),
         &[2048, 9, 7, 7]
     );
+    // Other T: resampled in time from the nearest shipped one (every atom kept here), unit norm.
+    ok(&codedcam(&[
+        "dict",
+        "builtin",
+        "--frames",
+        "5",
+        "-o",
+        p(&b),
+    ]));
+    let d5 = codedcam_io::load_array(&b, None).unwrap();
+    assert_eq!(d5.shape(), &[2048, 5, 7, 7]);
     assert_error(
-        &codedcam(&["dict", "builtin", "--frames", "5", "-o", p(&b)]),
-        &["T = 9", "T = 18"],
+        &codedcam(&["dict", "builtin", "--frames", "40", "-o", p(&b)]),
+        &["2 to 36", "T = 9", "T = 18"],
     );
 }
 
@@ -389,14 +400,14 @@ fn reconstruct_rejects_inconsistent_inputs_and_writes_nothing() {
         ]),
         &["stride"],
     );
-    // No built-in dictionary for T = 4.
-    let m4 = dir.path().join("m4.npy");
+    // No built-in dictionary for T = 40 (they cover 2 to 36).
+    let m4 = dir.path().join("m40.npy");
     ok(&codedcam(&[
         "mask",
         "generate",
         "pixel-bump",
         "--frames",
-        "4",
+        "40",
         "--height",
         "40",
         "--width",
@@ -408,7 +419,7 @@ fn reconstruct_rejects_inconsistent_inputs_and_writes_nothing() {
     ]));
     assert_error(
         &codedcam(&["reconstruct", p(&coded), "--mask", p(&m4), "-o", p(&out)]),
-        &["T = 9", "--dict"],
+        &["T = 40", "2 to 36", "--dict"],
     );
     assert!(!out.exists(), "no output after a failed run");
 }

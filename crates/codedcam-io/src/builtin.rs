@@ -4,13 +4,21 @@
 //! (`codedcam::scene`: procedural textures and edges under sub-pixel translation, rotation, zoom, occlusion and
 //! deformation), so they are free to redistribute; the README gives the exact commands that rebuild them. They
 //! are stored as float16 `.npy` files of shape `(K, T, M, M)` (half the size; numpy opens them directly) and
-//! embedded in the binary; [`dictionary`] returns them as `f32`, renormalised to unit norm.
+//! embedded in the binary; [`shipped`] returns them as `f32`, renormalised to unit norm.
+//!
+//! For every other `T` from [`MIN_FRAMES`] to [`MAX_FRAMES`], [`dictionary`] derives one from the shipped
+//! dictionary nearest in sub-frame rate (the ratio `T / T_shipped` closest to 1: T = 9 up to T = 12, T = 18
+//! above) by temporal area resampling ([`Dictionary::resample_frames`]): each atom keeps its spatial pattern
+//! and its motion across the exposure, sampled at the new sub-frame rate. [`origin`] says which.
 //!
 //! ```
 //! for b in codedcam_io::builtin::list() {
-//!     let d = codedcam_io::builtin::dictionary(b.frames).unwrap();
+//!     let d = codedcam_io::builtin::shipped(b.frames).unwrap();
 //!     assert_eq!((d.frames(), d.patch(), d.len()), (b.frames, b.patch, b.atoms));
 //! }
+//! let d8 = codedcam_io::builtin::dictionary(8).unwrap();
+//! assert_eq!((d8.frames(), d8.patch()), (8, 7));
+//! assert!(codedcam_io::builtin::shipped(8).is_err());
 //! assert!(codedcam_io::builtin::dictionary(1000).is_err());
 //! ```
 
@@ -64,29 +72,98 @@ pub fn list() -> &'static [Builtin] {
     BUILTINS
 }
 
-/// The shipped dictionary for `frames` sub-frames; an error that lists the shipped ones when none fits.
+/// The fewest sub-frames [`dictionary`] derives a dictionary for.
+pub const MIN_FRAMES: usize = 2;
+/// The most sub-frames [`dictionary`] derives a dictionary for (the paper's largest `T`).
+pub const MAX_FRAMES: usize = 36;
+
+/// The shipped (learned) dictionary for exactly `frames` sub-frames; an error that lists the shipped ones
+/// when none has that `T`.
+///
+/// ```
+/// let d = codedcam_io::builtin::shipped(18).unwrap();
+/// assert_eq!(d.frames(), 18);
+/// assert!(codedcam_io::builtin::shipped(10).unwrap_err().to_string().contains("T = 9"));
+/// ```
+pub fn shipped(frames: usize) -> Result<Dictionary> {
+    let name = format!("built-in dictionary for T = {frames}");
+    let b = BUILTINS
+        .iter()
+        .find(|b| b.frames == frames)
+        .ok_or_else(|| {
+            Error::new(
+                ErrorKind::Parameter,
+                &name,
+                format!(
+                    "none is learned for this T; the shipped ones are {}",
+                    shipped_list()
+                ),
+            )
+        })?;
+    decode_f16(b.bytes, &name)
+}
+
+fn shipped_list() -> String {
+    BUILTINS
+        .iter()
+        .map(|b| format!("T = {} (M = {}, K = {})", b.frames, b.patch, b.atoms))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Where the built-in dictionary for `frames` comes from: `Some(frames)` itself when one is shipped for it,
+/// else the `T` of the shipped one it is resampled from (nearest in log ratio); `None` outside
+/// [`MIN_FRAMES`]`..=`[`MAX_FRAMES`].
+///
+/// ```
+/// use codedcam_io::builtin::origin;
+/// assert_eq!((origin(9), origin(8), origin(12), origin(13), origin(36), origin(1)), (Some(9), Some(9), Some(9), Some(18), Some(18), None));
+/// ```
+pub fn origin(frames: usize) -> Option<usize> {
+    if let Some(b) = BUILTINS.iter().find(|b| b.frames == frames) {
+        return Some(b.frames);
+    }
+    if !(MIN_FRAMES..=MAX_FRAMES).contains(&frames) {
+        return None;
+    }
+    let gap = |b: &Builtin| (frames as f64 / b.frames as f64).ln().abs();
+    BUILTINS
+        .iter()
+        .min_by(|a, b| gap(a).total_cmp(&gap(b)))
+        .map(|b| b.frames)
+}
+
+/// The built-in dictionary for `frames` sub-frames: the shipped one for that `T`, or one derived from the
+/// nearest shipped one by temporal area resampling (see the module docs); an error outside
+/// [`MIN_FRAMES`]`..=`[`MAX_FRAMES`] that says what exists.
 ///
 /// ```
 /// let d = codedcam_io::builtin::dictionary(18).unwrap();
 /// assert_eq!(d.frames(), 18);
+/// assert_eq!(codedcam_io::builtin::dictionary(10).unwrap().frames(), 10);
+/// assert!(codedcam_io::builtin::dictionary(40).unwrap_err().to_string().contains("2 to 36"));
 /// ```
 pub fn dictionary(frames: usize) -> Result<Dictionary> {
-    let name = format!("built-in dictionary for T = {frames}");
-    let b = BUILTINS.iter().find(|b| b.frames == frames).ok_or_else(|| {
-        let have: Vec<String> = BUILTINS
-            .iter()
-            .map(|b| format!("T = {} (M = {}, K = {})", b.frames, b.patch, b.atoms))
-            .collect();
-        Error::new(
+    match origin(frames) {
+        Some(t) if t == frames => shipped(frames),
+        Some(t) => shipped(t)?.resample_frames(frames).map_err(|e| {
+            Error::new(
+                ErrorKind::Parameter,
+                &format!("built-in dictionary for T = {frames}"),
+                format!("resampling the T = {t} one: {e}"),
+            )
+        }),
+        None => Err(Error::new(
             ErrorKind::Parameter,
-            &name,
+            &format!("built-in dictionary for T = {frames}"),
             format!(
-                "none is shipped; the built-in ones are {}; pass a dictionary with --dict (make one with `codedcam train` or `codedcam dict dct`)",
-                have.join(", ")
+                "there is none: built-in dictionaries cover T = {MIN_FRAMES} to {MAX_FRAMES} (learned: {}; \
+                 the others resampled from them); pass a dictionary with --dict (make one with `codedcam \
+                 train` or `codedcam dict dct`)",
+                shipped_list()
             ),
-        )
-    })?;
-    decode_f16(b.bytes, &name)
+        )),
+    }
 }
 
 /// Decodes a float16 `(K, T, M, M)` `.npy` image into a unit-norm dictionary.

@@ -423,7 +423,7 @@ pub fn configure(r: &Request<'_>) -> Result<StudyConfig> {
 
 /// The built-in learned dictionary for `T`.
 fn builtin(frames: usize) -> Result<Dictionary> {
-    crate::builtin::dictionary(frames).with_context(|| {
+    crate::builtin::shipped(frames).with_context(|| {
         format!("this study uses the built-in learned dictionary for T = {frames}")
     })
 }
@@ -1529,7 +1529,7 @@ fn run_methods(ctx: &Ctx<'_>, cfg: &MethodsConfig) -> Result<Results> {
     let mut sources = vec![];
     if cfg.methods.contains(&Method::Omp) {
         for &t in &cfg.gains {
-            let (d, what) = match crate::builtin::dictionary(t) {
+            let (d, what) = match crate::builtin::shipped(t) {
                 Ok(d) => (d, "built-in"),
                 Err(_) => (
                     own_dictionary(ctx, &format!("learned-T{t}"), |o| {

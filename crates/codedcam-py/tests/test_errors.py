@@ -125,8 +125,8 @@ def test_shape_mismatch_and_unknown_names(case):
         codedcam.reconstruct(case["coded"], case["mask"], solver="magic")
     with pytest.raises(ValueError, match="unknown kind 'fancy'"):
         codedcam.generate_mask("fancy", T, H, W)
-    with pytest.raises(ValueError, match="none is shipped; the built-in ones are T = 9"):
-        codedcam.reconstruct(case["coded"], codedcam.generate_mask("pixel-bump", 4, H, W))
+    with pytest.raises(ValueError, match="there is none: built-in dictionaries cover T = 2 to 36"):
+        codedcam.reconstruct(case["coded"], codedcam.generate_mask("pixel-bump", 40, H, W))
     with pytest.raises(ValueError, match="read_noise_unit"):
         codedcam.simulate(case["video"], mask=case["mask"], read_noise_unit="volts")
     with pytest.raises(ValueError, match="either mask or shutter"):

@@ -592,3 +592,58 @@ fn merge_concatenates() {
     assert_eq!(m.atom(4), a.atom(4));
     assert_eq!(m.atom(5), b.atom(0));
 }
+
+#[test]
+fn temporal_resampling_keeps_motion_and_inverts_where_it_can() {
+    // Random 9-frame atoms: up to 18 frames (each slot split in two) and back is the identity.
+    let mut state = 7u64;
+    let mut rnd = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 33) as f32 / (1u64 << 31) as f32) - 0.5
+    };
+    let atoms = ndarray::Array2::from_shape_fn((5, 9 * 9), |_| rnd());
+    let d = Dictionary::normalized(atoms, 9, 3).unwrap();
+    let up = d.resample_frames(18).unwrap();
+    assert_eq!((up.len(), up.frames(), up.patch()), (5, 18, 3));
+    // Upsampling repeats each sub-frame twice (then renormalises by 1/sqrt 2).
+    for k in 0..5 {
+        for t in 0..18 {
+            for p in 0..9 {
+                let (a, b) = (up.atom(k)[t * 9 + p], d.atom(k)[(t / 2) * 9 + p]);
+                assert!((a - b / 2f32.sqrt()).abs() < 1e-6);
+            }
+        }
+    }
+    let back = up.resample_frames(9).unwrap();
+    for (a, b) in back.atoms().iter().zip(d.atoms().iter()) {
+        assert!((a - b).abs() < 1e-5);
+    }
+    // 9 to 6: slot u of 6 covers one and a half old slots.
+    let six = d.resample_frames(6).unwrap();
+    let raw: Vec<f32> = (0..6 * 9)
+        .map(|i| {
+            let (u, p) = (i / 9, i % 9);
+            let (t0, half) = if u % 2 == 0 {
+                (3 * u / 2, 0)
+            } else {
+                (3 * u / 2, 1)
+            };
+            // u even: slots t0 (whole) and t0 + 1 (half); u odd: t0 (half) and t0 + 1 (whole).
+            let a = d.atom(0);
+            let (w0, w1) = if half == 0 { (1.0, 0.5) } else { (0.5, 1.0) };
+            (w0 * a[t0 * 9 + p] + w1 * a[(t0 + 1) * 9 + p]) / 1.5
+        })
+        .collect();
+    let n = raw.iter().map(|v| v * v).sum::<f32>().sqrt();
+    for (i, &v) in raw.iter().enumerate() {
+        assert!((six.atom(0)[i] - v / n).abs() < 1e-5, "sample {i}");
+    }
+    // A flicker that the new sub-frames average away is dropped; a dictionary of nothing else is an error.
+    let flicker = ndarray::array![[1.0f32, -1.0], [1.0, 1.0]];
+    let d2 = Dictionary::normalized(flicker, 2, 1).unwrap();
+    assert_eq!(d2.resample_frames(1).unwrap().len(), 1);
+    let only = Dictionary::normalized(ndarray::array![[1.0f32, -1.0]], 2, 1).unwrap();
+    assert!(only.resample_frames(1).is_err());
+}

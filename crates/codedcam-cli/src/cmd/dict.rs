@@ -66,7 +66,8 @@ pub struct MergeArgs {
 
 #[derive(Debug, Args)]
 pub struct BuiltinArgs {
-    /// Sub-frames T of the wanted dictionary [default: list the built-in dictionaries]
+    /// Sub-frames T of the wanted dictionary, 2 to 36 (a shipped one, or one resampled from the nearest)
+    /// [default: list the built-in dictionaries]
     #[arg(long, value_name = "T", requires = "output")]
     frames: Option<usize>,
     /// Output dictionary (.npy, (K, T, M, M) f32)
@@ -186,6 +187,14 @@ pub fn run(cmd: DictCommand) -> Result<()> {
                         b.description
                     )?;
                 }
+                let (lo, hi) = (
+                    codedcam_io::builtin::MIN_FRAMES,
+                    codedcam_io::builtin::MAX_FRAMES,
+                );
+                outln!(
+                    "other T from {lo} to {hi}: the shipped dictionary nearest in sub-frame rate, resampled \
+                     in time by area (T = 9 up to T = 12, T = 18 above)"
+                )?;
                 Ok(())
             }
         },

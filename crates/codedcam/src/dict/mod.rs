@@ -227,6 +227,81 @@ impl Dictionary {
     pub fn dim(&self) -> usize {
         self.atoms.ncols()
     }
+
+    /// The dictionary resampled in time to `frames` sub-frames, by area: sub-frame `t` of `T` integrates the
+    /// light of the slot `[t/T, (t+1)/T)` of the exposure, so new sub-frame `u` of `frames` is the
+    /// slot-overlap-weighted mean of the old ones, `a'(u) = Σ_t |[u/T', (u+1)/T') ∩ [t/T, (t+1)/T)| · T' · a(t)`,
+    /// then every atom is renormalised. It keeps what a space-time atom shows (an edge moving at the
+    /// same speed across the exposure) at another sub-frame rate: how codedcam derives a dictionary for a `T`
+    /// it ships no learned dictionary for. Atoms that resampling all but cancels (norm below 10⁻³ of the
+    /// original's, e.g. a flicker faster than the new sub-frames) are dropped; an error if none is left.
+    /// Resampling to the same `T` is the identity.
+    ///
+    /// ```
+    /// use codedcam::dict::Dictionary;
+    /// // One atom that brightens linearly over 4 sub-frames, 1 x 1 pixel.
+    /// let d = Dictionary::normalized(ndarray::array![[1.0f32, 2.0, 3.0, 4.0]], 4, 1).unwrap();
+    /// let r = d.resample_frames(2).unwrap();
+    /// assert_eq!((r.frames(), r.patch(), r.len()), (2, 1, 1));
+    /// // Slots [0, 1/2) and [1/2, 1) average sub-frames (1, 2) and (3, 4): 1.5 and 3.5, renormalised.
+    /// let n = (1.5f32 * 1.5 + 3.5 * 3.5).sqrt();
+    /// assert!((r.atom(0)[0] - 1.5 / n).abs() < 1e-6 && (r.atom(0)[1] - 3.5 / n).abs() < 1e-6);
+    /// assert_eq!(d.resample_frames(4).unwrap(), d);
+    /// assert!(d.resample_frames(0).is_err());
+    /// ```
+    pub fn resample_frames(&self, frames: usize) -> Result<Dictionary> {
+        let (t0, m) = (self.frames, self.patch);
+        if frames == 0 {
+            return Err(Error::param("frames", "must be at least 1"));
+        }
+        if frames == t0 {
+            return Ok(self.clone());
+        }
+        // weights[u][t]: the overlap of the new slot u with the old slot t, times `frames`.
+        let weights: Vec<Vec<(usize, f64)>> = (0..frames)
+            .map(|u| {
+                let (a, b) = (u as f64 / frames as f64, (u + 1) as f64 / frames as f64);
+                (0..t0)
+                    .filter_map(|t| {
+                        let lo = a.max(t as f64 / t0 as f64);
+                        let hi = b.min((t + 1) as f64 / t0 as f64);
+                        (hi > lo).then(|| (t, (hi - lo) * frames as f64))
+                    })
+                    .collect()
+            })
+            .collect();
+        let plane = m * m;
+        let mut kept: Vec<f32> = Vec::with_capacity(self.len() * frames * plane);
+        let mut new = vec![0f32; frames * plane];
+        for old in self.atoms.outer_iter() {
+            for (u, ws) in weights.iter().enumerate() {
+                for p in 0..plane {
+                    let v: f64 = ws.iter().map(|&(t, w)| w * old[t * plane + p] as f64).sum();
+                    new[u * plane + p] = v as f32;
+                }
+            }
+            let norm =
+                |a: &mut dyn Iterator<Item = f32>| a.map(|v| (v as f64).powi(2)).sum::<f64>();
+            // The old atom's norm per sub-frame slot, to compare like with like.
+            let (n_new, n_old) = (
+                norm(&mut new.iter().copied()) / frames as f64,
+                norm(&mut old.iter().copied()) / t0 as f64,
+            );
+            if n_new > 1e-6 * n_old {
+                kept.extend_from_slice(&new);
+            }
+        }
+        let k = kept.len() / (frames * plane);
+        if k == 0 {
+            return Err(Error::param(
+                "frames",
+                format!("resampling the dictionary to {frames} sub-frames cancels every atom"),
+            ));
+        }
+        let atoms =
+            Array2::from_shape_vec((k, frames * plane), kept).expect("whole atoms were kept");
+        Dictionary::normalized(atoms, frames, m)
+    }
 }
 
 /// The analytic dictionaries by name, as the front ends offer them.
