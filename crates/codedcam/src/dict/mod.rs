@@ -265,7 +265,7 @@ impl Dictionary {
                     .filter_map(|t| {
                         let lo = a.max(t as f64 / t0 as f64);
                         let hi = b.min((t + 1) as f64 / t0 as f64);
-                        (hi > lo).then(|| (t, (hi - lo) * frames as f64))
+                        (hi > lo).then_some((t, (hi - lo) * frames as f64))
                     })
                     .collect()
             })
