@@ -149,13 +149,13 @@ pub fn dictionary(frames: usize) -> Result<Dictionary> {
         Some(t) => shipped(t)?.resample_frames(frames).map_err(|e| {
             Error::new(
                 ErrorKind::Parameter,
-                &format!("built-in dictionary for T = {frames}"),
+                format!("built-in dictionary for T = {frames}"),
                 format!("resampling the T = {t} one: {e}"),
             )
         }),
         None => Err(Error::new(
             ErrorKind::Parameter,
-            &format!("built-in dictionary for T = {frames}"),
+            format!("built-in dictionary for T = {frames}"),
             format!(
                 "there is none: built-in dictionaries cover T = {MIN_FRAMES} to {MAX_FRAMES} (learned: {}; \
                  the others resampled from them); pass a dictionary with --dict (make one with `codedcam \
