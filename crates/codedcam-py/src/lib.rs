@@ -705,7 +705,8 @@ fn analytic_dictionary(
     Ok(d.to_array4().into_pyarray(py).into_any().unbind())
 }
 
-/// The built-in (shipped) dictionary for `frames` sub-frames, (K, T, M, M) float32 (`codedcam dict builtin`).
+/// The built-in dictionary for `frames` sub-frames (shipped, or resampled from the nearest shipped one),
+/// (K, T, M, M) float32 (`codedcam dict builtin`).
 #[pyfunction]
 fn builtin_dictionary(py: Python<'_>, frames: usize) -> PyResult<Py<PyAny>> {
     let d = py.detach(|| builtin(frames))?;

@@ -307,11 +307,14 @@ def random_dictionary(patch: int, frames: int, atoms: int, *, seed: int = 0) -> 
 
 
 def builtin_dictionary(frames: int) -> np.ndarray:
-    """The dictionary shipped for ``frames`` sub-frames (what OMP uses by default), ``(K, T, M, M)``
-    ``float32``; ``ValueError`` listing the shipped ones when there is none (``codedcam dict builtin``).
+    """The built-in dictionary for ``frames`` sub-frames (what OMP uses by default), ``(K, T, M, M)``
+    ``float32``: the learned one shipped for T = 9 and 18, for the other T from 2 to 36 the nearest shipped
+    one resampled in time by area; ``ValueError`` outside 2 to 36 (``codedcam dict builtin``).
 
     >>> codedcam.builtin_dictionary(9).shape
     (2048, 9, 7, 7)
+    >>> codedcam.builtin_dictionary(8).shape[1:]
+    (8, 7, 7)
     """
     return _n.builtin_dictionary(frames)
 
