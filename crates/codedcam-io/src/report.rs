@@ -752,26 +752,9 @@ fn video(
     if crate::load_array(&path, None)?.shape().len() == 4 {
         return colour_video(out, v, &path, rec, base, staged);
     }
-    let est = crate::load_video(&path, None)?;
-    let truth = match &v.truth {
-        Some(t) => {
-            let tp = resolve(rec, base, t, staged)?;
-            let truth = crate::load_video(&tp, None)?;
-            if truth.dim() != est.dim() {
-                return Err(parameter(
-                    &tp,
-                    format!(
-                        "the truth is {:?} but the estimate {} is {:?} (T, H, W)",
-                        truth.dim(),
-                        path.display(),
-                        est.dim()
-                    ),
-                ));
-            }
-            Some(truth)
-        }
-        None => None,
-    };
+    let (est, truth) = load_pair(v, &path, rec, base, staged, "(T, H, W)", |p| {
+        crate::load_video(p, None)
+    })?;
     let (t, h, w) = est.dim();
     let _ = write!(out, "<h3>{}</h3>\n<figure>\n", escape(&v.title));
     let mut panels: Vec<Array3<f32>> = Vec::new();
@@ -789,11 +772,7 @@ fn video(
                 "Left to right: truth, estimate, |estimate − truth| × {ERROR_GAIN} (white: an error of {} or \
                  more). {t} frames of {h} × {w} at about 8 frames/s. Mean PSNR {} dB, SSIM {:.4}.",
                 1.0 / ERROR_GAIN,
-                if m.psnr.is_finite() {
-                    format!("{:.2}", m.psnr)
-                } else {
-                    "∞".to_string()
-                },
+                psnr_text(m.psnr),
                 m.ssim
             );
             panels.push(truth.clone());
@@ -812,6 +791,49 @@ fn video(
     crate::gif::encode_gif(&path, &mut gif, &views, 12)?;
     figure(out, v, &gif, (views_width(w, views.len()), h), &caption);
     Ok(measured)
+}
+
+/// An estimate and its truth, if any.
+type Pair<D> = (ndarray::Array<f32, D>, Option<ndarray::Array<f32, D>>);
+
+/// The estimate at `path` and, where the record names one, its truth, both read by `load`; the truth must
+/// have the estimate's shape (`layout` names it in the error).
+fn load_pair<D: ndarray::Dimension>(
+    v: &VideoEntry,
+    path: &Path,
+    rec: &Path,
+    base: &Path,
+    staged: Staged<'_>,
+    layout: &str,
+    load: impl Fn(&Path) -> Result<ndarray::Array<f32, D>>,
+) -> Result<Pair<D>> {
+    let est = load(path)?;
+    let Some(t) = &v.truth else {
+        return Ok((est, None));
+    };
+    let tp = resolve(rec, base, t, staged)?;
+    let truth = load(&tp)?;
+    if truth.shape() != est.shape() {
+        return Err(parameter(
+            &tp,
+            format!(
+                "the truth is {} but the estimate {} is {} {layout}",
+                codedcam::video::fmt_shape(truth.shape()),
+                path.display(),
+                codedcam::video::fmt_shape(est.shape())
+            ),
+        ));
+    }
+    Ok((est, Some(truth)))
+}
+
+/// A mean PSNR for a caption: two decimals, or ∞ for an exact estimate.
+fn psnr_text(psnr: f64) -> String {
+    if psnr.is_finite() {
+        format!("{psnr:.2}")
+    } else {
+        "∞".to_string()
+    }
 }
 
 /// The animated GIF `gif` of `size` (W, H) with its caption, closing the figure [`video`] opened.
@@ -843,26 +865,9 @@ fn colour_video(
     base: &Path,
     staged: Staged<'_>,
 ) -> Result<Option<Vec<FrameScore>>> {
-    let est = crate::colour::load_colour_video(path, None)?;
-    let truth = match &v.truth {
-        Some(t) => {
-            let tp = resolve(rec, base, t, staged)?;
-            let truth = crate::colour::load_colour_video(&tp, None)?;
-            if truth.dim() != est.dim() {
-                return Err(parameter(
-                    &tp,
-                    format!(
-                        "the truth is {:?} but the estimate {} is {:?} (T, H, W, 3)",
-                        truth.dim(),
-                        path.display(),
-                        est.dim()
-                    ),
-                ));
-            }
-            Some(truth)
-        }
-        None => None,
-    };
+    let (est, truth) = load_pair(v, path, rec, base, staged, "(T, H, W, 3)", |p| {
+        crate::colour::load_colour_video(p, None)
+    })?;
     let (t, h, w, _) = est.dim();
     let _ = write!(out, "<h3>{}</h3>\n<figure>\n", escape(&v.title));
     let shown = est.mapv(|x| x.clamp(0.0, 1.0));
@@ -878,11 +883,7 @@ fn colour_video(
                  or more is full colour). {t} colour frames of {h} × {w} at about 8 frames/s. Mean PSNR {} dB \
                  (over all channels), SSIM {:.4} (per channel, averaged).",
                 1.0 / ERROR_GAIN,
-                if m.psnr.is_finite() {
-                    format!("{:.2}", m.psnr)
-                } else {
-                    "∞".to_string()
-                },
+                psnr_text(m.psnr),
                 m.ssim
             );
             (vec![truth.clone(), shown, err], caption, Some(scores(&m)))
