@@ -245,7 +245,13 @@ mod tests {
 
     #[test]
     fn a_missing_size_lists_the_shipped_ones() {
-        let e = dictionary(7).unwrap_err().to_string();
-        assert!(e.contains("T = 9") && e.contains("--dict"), "{e}");
+        let e = shipped(7).unwrap_err().to_string();
+        assert!(e.contains("T = 9") && e.contains("T = 18"), "{e}");
+        let e = dictionary(37).unwrap_err().to_string();
+        assert!(
+            e.contains("T = 9") && e.contains("2 to 36") && e.contains("--dict"),
+            "{e}"
+        );
+        assert_eq!(dictionary(7).unwrap().frames(), 7);
     }
 }
