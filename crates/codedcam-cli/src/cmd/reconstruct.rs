@@ -278,7 +278,7 @@ struct Staged {
     png_dir: Option<PathBuf>,
     gif: Option<PathBuf>,
     /// The run record (OUT.run.json) and, with --report, the page (OUT.report.html).
-    record: Option<PathBuf>,
+    record: PathBuf,
     html: Option<PathBuf>,
 }
 
@@ -323,11 +323,9 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
         .with_context(|| format!("the output -o {}", output.display()))?;
     let (png_dir, gif) = stage_previews(&mut outputs, a)?;
     let (record, html) = super::report::beside(output, a.report)?;
-    let record = Some(
-        outputs
-            .file(&record)
-            .with_context(|| format!("the run record {}", record.display()))?,
-    );
+    let record = outputs
+        .file(&record)
+        .with_context(|| format!("the run record {}", record.display()))?;
     let html = match html {
         Some(h) => Some(
             outputs
@@ -860,13 +858,9 @@ fn write_record_and_commit(
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(std::path::Path::new("."));
     let name = rec.videos[0].path.as_str();
-    let record = staged
-        .record
-        .as_deref()
-        .context("internal: no run record staged")?;
     super::report::write(
         rec,
-        record,
+        &staged.record,
         staged.html.as_deref(),
         base,
         &[(name, &staged.npy)],
