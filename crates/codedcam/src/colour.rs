@@ -627,25 +627,10 @@ pub fn reconstruct(
         0
     };
     let per_run = std::sync::atomic::AtomicUsize::new(0);
-    let runs = if colour.method == ColourMethod::Mosaic {
-        1
-    } else {
-        4
-    };
     let (mosaicked, infos) = match colour.method {
         ColourMethod::Mosaic => {
-            let scaled = observer.map(|o| {
-                let per_run = &per_run;
-                move |p: SolverProgress| {
-                    per_run.store(p.total, std::sync::atomic::Ordering::Relaxed);
-                    o(SolverProgress {
-                        total: p.total + joint_iters,
-                        ..p
-                    })
-                }
-            });
-            let obs = scaled.as_ref().map(|f| f as SolverObserver<'_>);
-            let (v, info) = method::reconstruct(solver, mask, coded, dict, options, None, obs)?;
+            let (v, info) =
+                method::reconstruct(solver, mask, coded, dict, options, None, observer)?;
             (v, vec![info])
         }
         ColourMethod::Planes | ColourMethod::Joint => {
@@ -683,7 +668,8 @@ pub fn reconstruct(
     let mut video = demosaic_video(colour.bayer, colour.demosaic, mosaicked.view());
     if colour.method == ColourMethod::Joint {
         video.mapv_inplace(|v| v.clamp(0.0, 1.0));
-        let done_before = runs * per_run.load(std::sync::atomic::Ordering::Relaxed);
+        // The refinement follows the four plane runs.
+        let done_before = 4 * per_run.load(std::sync::atomic::Ordering::Relaxed);
         let joint_obs = observer.map(|o| {
             move |i: usize| {
                 o(SolverProgress {
