@@ -619,10 +619,41 @@ fn new_solvers_run_from_the_cli_and_refuse_bad_settings_cleanly() {
         "-o",
         p(&desci),
     ]));
+    // OMP over the built-in dictionary, and desci warm-started from it (the built-in dictionary too).
+    let omp = dir.path().join("omp.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&coded),
+        "--mask",
+        p(&mask),
+        "-q",
+        "-o",
+        p(&omp),
+    ]));
+    let desci_omp = dir.path().join("desci_omp.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&coded),
+        "--mask",
+        p(&mask),
+        "--solver",
+        "desci",
+        "--warm-start",
+        "omp",
+        "--schedule",
+        "25:4,12:4",
+        "-q",
+        "-o",
+        p(&desci_omp),
+    ]));
     let (g, t3, d) = (psnr(&gap), psnr(&tv3), psnr(&desci));
-    eprintln!("GAP-TV {g:.2} dB, GAP-TV3 {t3:.2} dB, DeSCI {d:.2} dB");
+    let (o, d_o) = (psnr(&omp), psnr(&desci_omp));
+    eprintln!(
+        "GAP-TV {g:.2} dB, GAP-TV3 {t3:.2} dB, DeSCI {d:.2} dB, OMP {o:.2} dB, DeSCI from OMP {d_o:.2} dB"
+    );
     assert!(t3 > g, "gap-tv3 {t3} dB vs gap-tv {g} dB");
     assert!(d > g, "desci {d} dB vs gap-tv {g} dB");
+    assert!(d_o > o + 1.0, "desci from OMP {d_o} dB vs OMP {o} dB");
     // Bad settings: exit 2 naming the flag, and no output written.
     let out = dir.path().join("bad.npy");
     for (args, needle) in [
@@ -648,6 +679,16 @@ fn new_solvers_run_from_the_cli_and_refuse_bad_settings_cleanly() {
             "--temporal-weight",
         ),
         (vec!["--solver", "desci", "--preset", "slow"], "--preset"),
+        (
+            vec!["--solver", "desci", "--warm-start", "dct"],
+            "--warm-start",
+        ),
+        (
+            vec!["--solver", "omp", "--warm-start", "omp"],
+            "--warm-start",
+        ),
+        (vec!["--solver", "gap-tv", "--dict", "d.npy"], "--dict"),
+        (vec!["--solver", "desci", "--dict", "d.npy"], "--dict"),
     ] {
         let mut a = vec![
             "reconstruct",

@@ -535,7 +535,7 @@ fn run_reconstruct(
     if tile.is_some() {
         method::check_tiling(solver).lib()?;
     }
-    let d = if solver.needs_dictionary() {
+    let d = if opts.needs_dictionary(solver) {
         Some(dict_or_builtin(dictionary, t)?)
     } else {
         None
@@ -557,7 +557,7 @@ fn run_reconstruct(
 
 /// The video (T, H, W) float32 from one coded image (H, W) and its mask (`codedcam reconstruct`).
 #[pyfunction]
-#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true, temporal_weight=None, preset="fast", schedule=None, bayer=None, colour_method="joint", demosaic="malvar", joint_iterations=None, joint_weight=None, chroma_factor=None))]
+#[pyo3(signature = (coded, mask, dictionary=None, *, solver="omp", sparsity=10, tolerance=1e-3, stride=1, iterations=None, tv_weight=None, tv_weight_final=None, threads=None, clip=true, temporal_weight=None, preset="fast", schedule=None, warm_start="gap-tv", bayer=None, colour_method="joint", demosaic="malvar", joint_iterations=None, joint_weight=None, chroma_factor=None))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct(
     py: Python<'_>,
@@ -576,6 +576,7 @@ fn reconstruct(
     temporal_weight: Option<f32>,
     preset: &str,
     schedule: Option<Vec<(f32, usize)>>,
+    warm_start: &str,
     bayer: Option<&str>,
     colour_method: &str,
     demosaic: &str,
@@ -620,6 +621,7 @@ fn reconstruct(
         temporal_weight,
         preset: parse(preset)?,
         schedule,
+        warm_start: parse(warm_start)?,
         ..options(
             sparsity,
             tolerance,

@@ -138,6 +138,10 @@ def captures(scene_file, tmp_path_factory):
     ("pixel-bump", ["--solver", "gap-tv3", "--iterations", 10, "--temporal-weight", 0.5],
      dict(solver="gap-tv3", iterations=10, temporal_weight=0.5)),
     ("bernoulli", ["--solver", "desci", "--schedule", "25:2,12:2"], dict(solver="desci", schedule=[(25, 2), (12, 2)])),
+    ("pixel-bump", ["--solver", "desci", "--warm-start", "omp", "--schedule", "25:2"],
+     dict(solver="desci", warm_start="omp", schedule=[(25, 2)])),
+    ("pixel-bump", ["--solver", "desci", "--warm-start", "omp", "--dict", "DCT", "--sparsity", 4, "--schedule", "12:2"],
+     dict(solver="desci", warm_start="omp", dictionary="DCT", sparsity=4, schedule=[(12, 2)])),
 ])
 def test_reconstruct(captures, kind, args, kw, tmp):
     sim = captures / kind

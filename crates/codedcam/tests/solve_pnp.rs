@@ -7,7 +7,7 @@ use codedcam::scene::{Scene, SceneKind};
 use codedcam::sensing::{CodedExposure, Mask};
 use codedcam::shutter::PixelBump;
 use codedcam::shutter::Shutter;
-use codedcam::solve::method::{reconstruct, Solver, SolverOptions};
+use codedcam::solve::method::{reconstruct, Solver, SolverInfo, SolverOptions, WarmStart};
 use codedcam::solve::pnp::{self, PnpParams, Scheme, Stage};
 use codedcam::solve::prior::lowrank::wnnm_shrink;
 use codedcam::solve::prior::{Denoiser, LowRankDenoiser, LowRankParams, Tv2Denoiser, Tv3Denoiser};
@@ -260,14 +260,20 @@ fn new_solvers_are_bitwise_identical_for_one_and_two_threads() {
     let truth = Scene::new(SceneKind::Mix, 21).render(8, 40, 48);
     let mask = Mask::Binary(shifting_mask(8, 40, 48, 3));
     let y = mask.operator().unwrap().apply(truth.view()).unwrap();
-    for solver in [Solver::GapTv3, Solver::Desci] {
+    let dict = codedcam::dict::dct::dct3(8, 4).unwrap();
+    for (solver, warm_start) in [
+        (Solver::GapTv3, WarmStart::GapTv),
+        (Solver::Desci, WarmStart::GapTv),
+        (Solver::Desci, WarmStart::Omp),
+    ] {
         let run = |threads| {
             let o = SolverOptions {
                 threads: Some(threads),
                 schedule: Some(vec![(25.0, 3), (12.0, 3)]),
+                warm_start,
                 ..Default::default()
             };
-            reconstruct(solver, &mask, y.view(), None, &o, None, None)
+            reconstruct(solver, &mask, y.view(), Some(&dict), &o, None, None)
                 .unwrap()
                 .0
         };
@@ -276,7 +282,8 @@ fn new_solvers_are_bitwise_identical_for_one_and_two_threads() {
             a.iter()
                 .zip(b.iter())
                 .all(|(x, y)| x.to_bits() == y.to_bits()),
-            "{solver}: 1 and 2 threads differ"
+            "{solver} from {}: 1 and 2 threads differ",
+            warm_start.name()
         );
     }
 }
@@ -313,6 +320,48 @@ fn desci_and_gap_tv3_beat_gap_tv_where_they_should() {
         score(Solver::GapTv3, &mask9, &y9, &truth9),
     );
     assert!(tv3 > tv2 + 1.0, "gap-tv3 {tv3:.2} dB vs gap-tv {tv2:.2} dB");
+}
+
+#[test]
+fn desci_warm_started_from_omp_improves_on_omp_on_a_single_bump_mask() {
+    // The paper's shutter (T = 9, L = 2): OMP over a complete 3D DCT, then the low-rank stage from it, which
+    // must add more than a decibel; without a dictionary the OMP warm start is refused, naming it.
+    let bump = PixelBump {
+        frames: 9,
+        bump: 2,
+        patch: 7,
+    }
+    .generate(48, 48, 4)
+    .unwrap();
+    let truth = Scene::new(SceneKind::Deform, 41).render(9, 48, 48);
+    let mask = Mask::Binary(bump);
+    let y = mask.operator().unwrap().apply(truth.view()).unwrap();
+    let dict = codedcam::dict::dct::dct3(9, 5).unwrap();
+    let o = SolverOptions {
+        warm_start: WarmStart::Omp,
+        schedule: Some(vec![(25.0, 5), (12.0, 5)]),
+        ..Default::default()
+    };
+    let (omp, _) = reconstruct(Solver::Omp, &mask, y.view(), Some(&dict), &o, None, None).unwrap();
+    let (lr, info) =
+        reconstruct(Solver::Desci, &mask, y.view(), Some(&dict), &o, None, None).unwrap();
+    let SolverInfo::Desci(warm, _) = info else {
+        panic!("desci reported {info:?}")
+    };
+    assert_eq!((warm.method, warm.units), (WarmStart::Omp, 44 * 44));
+    let (p_omp, p_lr) = (
+        psnr(truth.view(), omp.view()).unwrap().mean,
+        psnr(truth.view(), lr.view()).unwrap().mean,
+    );
+    assert!(
+        p_lr > p_omp + 1.0,
+        "desci from OMP {p_lr:.2} dB vs OMP {p_omp:.2} dB"
+    );
+    let e = reconstruct(Solver::Desci, &mask, y.view(), None, &o, None, None).unwrap_err();
+    assert!(
+        matches!(&e, codedcam::Error::Param { name, .. } if name == "dict"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -107,7 +107,8 @@ pub struct ReconstructArgs {
     /// Variable name of the mask inside a .mat file
     #[arg(long, value_name = "NAME")]
     mask_var: Option<String>,
-    /// Dictionary (.npy (K, T, M, M)) for OMP [default: the built-in dictionary for the mask's T]
+    /// Dictionary (.npy (K, T, M, M)) for OMP and desci's OMP warm start [default: the built-in dictionary
+    /// for the mask's T]
     #[arg(long, value_name = "D")]
     dict: Option<PathBuf>,
     /// Reconstruction method
@@ -134,7 +135,8 @@ pub struct ReconstructArgs {
     /// every 20: tens of minutes)
     #[arg(long, value_name = "P", default_value = "fast", value_parser = |s: &str| s.parse::<Preset>())]
     preset: Preset,
-    /// desci: the warm start: gap-tv (DeSCI's) or gap-tv3 (better on single-bump pixel masks, whose 2D-TV
+    /// desci: the warm start: gap-tv (DeSCI's), gap-tv3, or omp (the paper's OMP over --dict or the built-in
+    /// dictionary, with --sparsity / --tolerance / --stride: the best on single-bump pixel masks, whose 2D-TV
     /// estimate flickers)
     #[arg(long, value_name = "S", default_value = "gap-tv", value_parser = |s: &str| s.parse::<WarmStart>())]
     warm_start: WarmStart,
@@ -468,12 +470,24 @@ fn setup(
 ) -> Result<Setup> {
     let solver = Solver::from(a.solver);
     let t = mask.dim().0;
-    let dict = match (solver, &a.dict) {
-        (Solver::Omp, Some(p)) => Some(dictfile::load(p, "--dict")?),
-        (Solver::Omp, None) => {
-            Some(codedcam_io::builtin::dictionary(t).context("--dict not given")?)
-        }
-        _ => None,
+    let uses_dict = SolverOptions {
+        warm_start: a.warm_start,
+        ..SolverOptions::default()
+    }
+    .needs_dictionary(solver);
+    if a.dict.is_some() && !uses_dict {
+        bail!(
+            "--dict applies to --solver omp and to desci with --warm-start omp; --solver {solver} does not use \
+             a dictionary"
+        );
+    }
+    if a.warm_start != WarmStart::GapTv && solver != Solver::Desci {
+        bail!("--warm-start applies to --solver desci only (got --solver {solver})");
+    }
+    let dict = match (uses_dict, &a.dict) {
+        (true, Some(p)) => Some(dictfile::load(p, "--dict")?),
+        (true, None) => Some(codedcam_io::builtin::dictionary(t).context("--dict not given")?),
+        (false, _) => None,
     };
     let schedule = a.schedule.as_deref().map(parse_schedule).transpose()?;
     if a.bayer.is_some() {
@@ -633,8 +647,15 @@ fn report(info: SolverInfo, quiet: bool) {
             info.elapsed.as_secs_f64()
         ),
         SolverInfo::Desci(warm, info) if !quiet => eprintln!(
-            "DeSCI: warm start {} iterations, low-rank {} iterations, {:.1} s",
-            warm.iterations,
+            "DeSCI: {} warm start ({} {}, {:.1} s), low-rank {} iterations, {:.1} s in all",
+            warm.method.name(),
+            warm.units,
+            if warm.method == WarmStart::Omp {
+                "patches"
+            } else {
+                "iterations"
+            },
+            warm.elapsed.as_secs_f64(),
             info.iterations,
             (warm.elapsed + info.elapsed).as_secs_f64()
         ),

@@ -202,8 +202,8 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
                 stride: int = _STRIDE, iterations: Optional[int] = None, tv_weight: Optional[float] = None,
                 tv_weight_final: Optional[float] = None, threads: Optional[int] = None,
                 clip: bool = _CLIP, temporal_weight: Optional[float] = None, preset: str = "fast",
-                schedule: Optional[List[Tuple[float, int]]] = None, bayer: Optional[str] = None,
-                colour_method: str = "joint", demosaic: str = "malvar", joint_iterations: Optional[int] = None,
+                schedule: Optional[List[Tuple[float, int]]] = None, warm_start: str = "gap-tv",
+                bayer: Optional[str] = None, colour_method: str = "joint", demosaic: str = "malvar", joint_iterations: Optional[int] = None,
                 joint_weight: Optional[Tuple[float, float]] = None,
                 chroma_factor: Optional[float] = None) -> np.ndarray:
     """The video ``(T, H, W)`` ``float32`` from one coded image ``(H, W)`` ``float32`` and its mask
@@ -220,8 +220,9 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
     ``solver``: ``"omp"`` (the paper's per-patch OMP over ``dictionary`` ``(K, T, M, M)``; default the
     built-in dictionary for the mask's T), ``"gap-tv"``, ``"thin-out"`` (thin-out mask), ``"flexible-voxels"``
     (grid mask), ``"p2c2"``, ``"gap-tv3"`` (GAP with spatio-temporal TV; ``temporal_weight``, default 1) or
-    ``"desci"`` (GAP with the nonlocal low-rank prior, warm-started from GAP-TV; ``preset`` ``"fast"`` or
-    ``"paper"``, or a ``schedule`` of ``(grey levels, iterations)`` stages). OMP: at most ``sparsity`` atoms per patch, stop at a residual of
+    ``"desci"`` (GAP with the nonlocal low-rank prior; ``preset`` ``"fast"`` or ``"paper"``, or a
+    ``schedule`` of ``(grey levels, iterations)`` stages; ``warm_start`` ``"gap-tv"`` (DeSCI's own),
+    ``"gap-tv3"`` or ``"omp"``, over ``dictionary`` or the built-in one: the best on single-bump pixel masks). OMP: at most ``sparsity`` atoms per patch, stop at a residual of
     ``tolerance`` times the coded patch's norm, patches every ``stride`` pixels. GAP-TV: ``iterations``, TV
     weight from ``tv_weight`` (0.4) to ``tv_weight_final`` (0.2; a lone ``tv_weight`` fixes both).
     ``threads``: worker threads (default all cores; the result is the same). ``clip``: clip to ``[0, 1]``.
@@ -239,8 +240,8 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
     return _n.reconstruct(coded, mask, dictionary, solver=solver, sparsity=sparsity, tolerance=tolerance,
                           stride=stride, iterations=iterations, tv_weight=tv_weight,
                           tv_weight_final=tv_weight_final, threads=threads, clip=clip,
-                          temporal_weight=temporal_weight, preset=preset, schedule=schedule, bayer=bayer,
-                          colour_method=colour_method, demosaic=demosaic, joint_iterations=joint_iterations,
+                          temporal_weight=temporal_weight, preset=preset, schedule=schedule,
+                          warm_start=warm_start, bayer=bayer, colour_method=colour_method, demosaic=demosaic, joint_iterations=joint_iterations,
                           joint_weight=joint_weight, chroma_factor=chroma_factor)
 
 

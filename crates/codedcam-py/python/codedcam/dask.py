@@ -136,7 +136,7 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
                 tv_weight: Optional[float] = None, tv_weight_final: Optional[float] = None,
                 threads: Optional[int] = 1, clip: bool = codedcam._CLIP, temporal_weight: Optional[float] = None,
                 preset: str = "fast", schedule: Optional[List[Tuple[float, int]]] = None,
-                bayer: Optional[str] = None, colour_method: str = "joint", demosaic: str = "malvar",
+                warm_start: str = "gap-tv", bayer: Optional[str] = None, colour_method: str = "joint", demosaic: str = "malvar",
                 joint_iterations: Optional[int] = None, joint_weight: Optional[Tuple[float, float]] = None,
                 chroma_factor: Optional[float] = None) -> da.Array:
     """Reconstructs every coded image of ``coded`` ``(N, H, W)`` ``float32`` (a Dask array, or a NumPy array
@@ -191,7 +191,7 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
         except ValueError as e:
             raise ValueError(f"{e}; chunk the coded images along axis 0 only, e.g. "
                              f"coded.rechunk({{1: -1, 2: -1}})") from None
-    if solver == "omp":
+    if solver == "omp" or (solver == "desci" and warm_start == "omp"):
         dictionary = codedcam.builtin_dictionary(t) if dictionary is None else dictionary
         dictionary = codedcam.merge_dictionaries([dictionary])  # checks shape, dtype, unit norms
         if dictionary.shape[1] != t:
@@ -209,7 +209,8 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
                                    clip=clip)
     if solver != "omp":  # whole images only (checked above): the iterative solvers' settings apply
         options.update(iterations=iterations, tv_weight=tv_weight, tv_weight_final=tv_weight_final,
-                       temporal_weight=temporal_weight, preset=preset, schedule=schedule)
+                       temporal_weight=temporal_weight, preset=preset, schedule=schedule,
+                       warm_start=warm_start)
     if bayer is not None:
         options.update(bayer=bayer, colour_method=colour_method, demosaic=demosaic,
                        joint_iterations=joint_iterations, joint_weight=joint_weight, chroma_factor=chroma_factor)

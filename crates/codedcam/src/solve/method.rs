@@ -72,6 +72,41 @@ pub enum WarmStart {
     GapTv,
     /// GAP with spatio-temporal TV (better on single-bump pixel masks, where 2D TV flickers).
     GapTv3,
+    /// The paper's per-patch OMP over the dictionary (needs one): the best start on single-bump pixel masks,
+    /// where the low-rank prior then removes what is left of OMP's patch artefacts.
+    Omp,
+}
+
+impl WarmStart {
+    /// The name, as the command line spells it.
+    ///
+    /// ```
+    /// assert_eq!(codedcam::solve::method::WarmStart::Omp.name(), "omp");
+    /// ```
+    pub fn name(self) -> &'static str {
+        match self {
+            WarmStart::GapTv => "gap-tv",
+            WarmStart::GapTv3 => "gap-tv3",
+            WarmStart::Omp => "omp",
+        }
+    }
+}
+
+/// What desci's warm start did.
+///
+/// ```
+/// use codedcam::solve::method::{WarmStart, WarmStartInfo};
+/// let i = WarmStartInfo { method: WarmStart::Omp, units: 4096, elapsed: std::time::Duration::ZERO };
+/// assert_eq!(i.method.name(), "omp");
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct WarmStartInfo {
+    /// Which warm start ran.
+    pub method: WarmStart,
+    /// Its iterations (GAP-TV, gap-tv3) or patches (OMP).
+    pub units: usize,
+    /// Its wall-clock time.
+    pub elapsed: std::time::Duration,
 }
 
 impl std::str::FromStr for WarmStart {
@@ -80,9 +115,10 @@ impl std::str::FromStr for WarmStart {
         match s {
             "gap-tv" => Ok(WarmStart::GapTv),
             "gap-tv3" => Ok(WarmStart::GapTv3),
+            "omp" => Ok(WarmStart::Omp),
             _ => Err(Error::param(
                 "warm-start",
-                format!("unknown warm start '{s}'; expected gap-tv or gap-tv3"),
+                format!("unknown warm start '{s}'; expected gap-tv, gap-tv3 or omp"),
             )),
         }
     }
@@ -161,7 +197,8 @@ impl Solver {
         self == Solver::Omp
     }
 
-    /// Whether the method needs a dictionary.
+    /// Whether the method always needs a dictionary (desci needs one too with the OMP warm start:
+    /// [`SolverOptions::needs_dictionary`]).
     ///
     /// ```
     /// assert!(codedcam::solve::method::Solver::Omp.needs_dictionary());
@@ -252,6 +289,18 @@ impl Default for SolverOptions {
 }
 
 impl SolverOptions {
+    /// Whether `solver` with these options needs a dictionary: OMP, and desci warm-started from OMP.
+    ///
+    /// ```
+    /// use codedcam::solve::method::{Solver, SolverOptions, WarmStart};
+    /// let o = SolverOptions { warm_start: WarmStart::Omp, ..Default::default() };
+    /// assert!(o.needs_dictionary(Solver::Desci) && o.needs_dictionary(Solver::Omp));
+    /// assert!(!SolverOptions::default().needs_dictionary(Solver::Desci));
+    /// ```
+    pub fn needs_dictionary(&self, solver: Solver) -> bool {
+        solver.needs_dictionary() || (solver == Solver::Desci && self.warm_start == WarmStart::Omp)
+    }
+
     /// The OMP parameters.
     ///
     /// ```
@@ -461,8 +510,8 @@ pub enum SolverInfo {
     P2c2(Box<P2c2Info>),
     /// gap-tv3.
     GapTv3(PnpInfo),
-    /// desci: the GAP-TV warm start and the low-rank stage.
-    Desci(GapTvInfo, PnpInfo),
+    /// desci: the warm start and the low-rank stage.
+    Desci(WarmStartInfo, PnpInfo),
 }
 
 /// desci's fast schedule: (noise level in 8-bit grey levels, iterations), after a GAP-TV warm start; chosen
@@ -620,56 +669,32 @@ pub fn reconstruct(
         Solver::Desci => {
             let op = mask.operator()?;
             let (warm, params, prior_params) = options.desci();
-            let total = warm.iterations + params.iterations();
+            let omp_dict = match options.warm_start {
+                WarmStart::Omp => Some(dict.ok_or_else(|| {
+                    Error::param(
+                        "dict",
+                        "desci --warm-start omp needs a dictionary of T x M x M atoms",
+                    )
+                })?),
+                _ => None,
+            };
             let mut prior = LowRankDenoiser::new(prior_params)?;
-            let run = || -> Result<(Video, GapTvInfo, PnpInfo)> {
-                let warm_obs = |r: gap_tv::IterationReport| {
-                    if let Some(o) = observer {
-                        o(SolverProgress {
-                            done: r.iteration,
-                            total,
-                            stage: "GAP-TV warm start",
-                        });
-                    }
-                };
-                let warm_params = GapTvParams {
-                    threads: None,
-                    ..warm.clone()
-                };
-                let (start, warm_info) = match options.warm_start {
-                    WarmStart::GapTv => {
-                        gap_tv::reconstruct(&op, coded, &warm_params, Some(&warm_obs))?
-                    }
-                    WarmStart::GapTv3 => {
-                        let (p3, wt, tv_iter) = SolverOptions {
-                            iterations: Some(warm.iterations),
-                            ..options.clone()
-                        }
-                        .gap_tv3();
-                        let obs3 = |r: &pnp::PnpReport| {
-                            warm_obs(gap_tv::IterationReport {
-                                iteration: r.iteration,
-                                iterations: r.iterations,
-                                residual: r.residual,
-                                tv_weight: r.sigma,
-                            });
-                            std::ops::ControlFlow::Continue(())
-                        };
-                        let mut tv3 = Tv3Denoiser::new(wt, tv_iter);
-                        let (v, i) =
-                            pnp::reconstruct(&op, coded, &mut tv3, &p3, None, Some(&obs3))?;
-                        let info = GapTvInfo {
-                            iterations: i.iterations,
-                            residual: i.residual,
-                            elapsed: i.elapsed,
-                        };
-                        (v, info)
-                    }
-                };
+            let run = || -> Result<(Video, WarmStartInfo, PnpInfo)> {
+                let (start, warm_info) = desci_warm_start(
+                    &op,
+                    coded,
+                    &warm,
+                    omp_dict,
+                    options,
+                    params.iterations(),
+                    observer,
+                )?;
+                let done = warm_info.units;
+                let total = done + params.iterations();
                 let obs = |r: &pnp::PnpReport| {
                     if let Some(o) = observer {
                         o(SolverProgress {
-                            done: warm.iterations + r.iteration,
+                            done: done + r.iteration,
                             total,
                             stage: "DeSCI low-rank",
                         });
@@ -695,4 +720,81 @@ pub fn reconstruct(
         video.mapv_inplace(|v| v.clamp(0.0, 1.0));
     }
     Ok((video, info))
+}
+
+/// desci's warm start (run inside the command's pool): GAP-TV, gap-tv3 or OMP over `dict`. Its progress is
+/// reported in its own units (iterations, or patches for OMP), out of those units plus the `rest` iterations of
+/// the low-rank stage that follows.
+fn desci_warm_start(
+    op: &crate::sensing::CodedExposure,
+    coded: ArrayView2<'_, f32>,
+    warm: &GapTvParams,
+    dict: Option<&Dictionary>,
+    options: &SolverOptions,
+    rest: usize,
+    observer: Option<SolverObserver<'_>>,
+) -> Result<(Video, WarmStartInfo)> {
+    let info = |method, units, elapsed| WarmStartInfo {
+        method,
+        units,
+        elapsed,
+    };
+    match options.warm_start {
+        WarmStart::GapTv => {
+            let obs = |r: gap_tv::IterationReport| {
+                if let Some(o) = observer {
+                    o(SolverProgress {
+                        done: r.iteration,
+                        total: r.iterations + rest,
+                        stage: "GAP-TV warm start",
+                    });
+                }
+            };
+            let params = GapTvParams {
+                threads: None,
+                ..warm.clone()
+            };
+            let (v, i) = gap_tv::reconstruct(op, coded, &params, Some(&obs))?;
+            Ok((v, info(WarmStart::GapTv, i.iterations, i.elapsed)))
+        }
+        WarmStart::GapTv3 => {
+            let (p3, wt, tv_iter) = SolverOptions {
+                iterations: Some(warm.iterations),
+                ..options.clone()
+            }
+            .gap_tv3();
+            let obs = |r: &pnp::PnpReport| {
+                if let Some(o) = observer {
+                    o(SolverProgress {
+                        done: r.iteration,
+                        total: r.iterations + rest,
+                        stage: "gap-tv3 warm start",
+                    });
+                }
+                std::ops::ControlFlow::Continue(())
+            };
+            let mut tv3 = Tv3Denoiser::new(wt, tv_iter);
+            let (v, i) = pnp::reconstruct(op, coded, &mut tv3, &p3, None, Some(&obs))?;
+            Ok((v, info(WarmStart::GapTv3, i.iterations, i.elapsed)))
+        }
+        WarmStart::Omp => {
+            let dict =
+                dict.ok_or_else(|| Error::param("dict", "the OMP warm start needs a dictionary"))?;
+            let params = PatchSparseParams {
+                threads: None,
+                ..options.patch_sparse()
+            };
+            let obs = |p: patch_sparse::Progress| {
+                if let Some(o) = observer {
+                    o(SolverProgress {
+                        done: p.done,
+                        total: p.total + rest,
+                        stage: "OMP warm start",
+                    });
+                }
+            };
+            let (v, i) = patch_sparse::reconstruct(op.mask(), coded, dict, &params, Some(&obs))?;
+            Ok((v, info(WarmStart::Omp, i.patches, i.elapsed)))
+        }
+    }
 }
