@@ -1,7 +1,7 @@
 //! Image-quality metrics: PSNR, SSIM (Wang et al. 2004) and the paper's normalised RMSE.
 //!
-//! The conventions are those of the snapshot-compressive-imaging literature (see `DESIGN.md`, "Conventions", and
-//! `ALGORITHMS.md` §8):
+//! The conventions are those of the snapshot-compressive-imaging literature (e.g. the PnP-SCI and DeSCI papers'
+//! benchmark code: Yuan et al. CVPR 2020, Liu et al. TPAMI 2019):
 //!
 //! * **PSNR** with peak 1 on `[0, 1]` data, computed per frame, `PSNR_t = 10·log10(1 / MSE_t)`, and averaged over
 //!   the frames. The whole-volume PSNR `10·log10(1 / mean_t MSE_t)` is reported too; by Jensen's inequality it is

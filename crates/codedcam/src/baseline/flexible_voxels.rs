@@ -1,4 +1,4 @@
-//! Flexible voxels (Gupta, Agrawal, Veeraraghavan, Narasimhan, ECCV 2010; ALGORITHMS.md §3) on the
+//! Flexible voxels (Gupta, Agrawal, Veeraraghavan, Narasimhan, ECCV 2010) on the
 //! [`crate::shutter::Grid`] shutter.
 //!
 //! The grid shutter tiles the sensor by `b × b` blocks and gives each pixel of a block its own slot of the

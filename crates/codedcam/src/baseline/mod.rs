@@ -1,10 +1,10 @@
-//! The comparison baselines of the paper's studies (ALGORITHMS.md §3–4).
+//! The comparison baselines of the paper's studies (Liu et al., TPAMI 2014).
 //!
 //! | solver | module | mask it expects |
 //! |---|---|---|
 //! | `thin-out` | [`thin_out`] | [`thin_out::ThinOut`]: the camera's high-speed draft mode (Fig. 1(c)) |
 //! | `flexible-voxels` | [`flexible_voxels`] | [`crate::shutter::Grid`] (Gupta et al. 2010) |
-//! | `p2c2` | [`p2c2`] | any; usually [`p2c2::random_binary_mask`] (Reddy et al. 2011) |
+//! | `p2c2` | [`p2c2`] | any; usually [`crate::shutter::random_binary_mask`] (Reddy et al. 2011) |
 //!
 //! Each takes the coded image and the mask, a parameter struct with [`Default`] that is validated before any
 //! work starts, and returns the video estimate `(T, H, W)` with an info struct. They are deterministic and never

@@ -1,4 +1,4 @@
-//! P2C2 (Reddy, Veeraraghavan, Chellappa, CVPR 2011; ALGORITHMS.md §4), reduced to one coded image.
+//! P2C2 (Reddy, Veeraraghavan, Chellappa, CVPR 2011), reduced to one coded image.
 //!
 //! * **Stage A.** FISTA on `½‖I − Ax‖² + λ_w Σ_t ‖W x_t‖₁`, `W` the orthonormal 2D Haar transform
 //!   ([`crate::baseline::wavelet`], 3 levels, coarsest band unpenalised): step `1/L` with `L = ‖A‖² =
@@ -28,69 +28,17 @@
 //! assert_eq!(info.rounds.len(), 1);
 //! ```
 
+pub use crate::shutter::random_binary_mask;
+
 use super::flow::{lucas_kanade, sample_clamped, Flow, FlowParams};
 use super::wavelet::Haar2;
 use crate::sensing::CodedExposure;
-use crate::video::{check_finite, BinaryMask, Video};
+use crate::video::{check_finite, Video};
 use crate::{Error, Result};
 use ndarray::{Array2, Array3, ArrayView2, Axis, Zip};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-
-/// An i.i.d. Bernoulli(`p`) binary mask `(frames, height, width)`, deterministic for a seed whatever the thread
-/// count (one ChaCha8 stream per image row).
-///
-/// ```
-/// let m = codedcam::baseline::p2c2::random_binary_mask(8, 32, 32, 0.5, 3).unwrap();
-/// let frac = m.iter().map(|&v| v as f64).sum::<f64>() / m.len() as f64;
-/// assert!((frac - 0.5).abs() < 0.05);
-/// assert_eq!(m, codedcam::baseline::p2c2::random_binary_mask(8, 32, 32, 0.5, 3).unwrap());
-/// assert!(codedcam::baseline::p2c2::random_binary_mask(8, 32, 32, 1.5, 3).is_err());
-/// ```
-pub fn random_binary_mask(
-    frames: usize,
-    height: usize,
-    width: usize,
-    p: f64,
-    seed: u64,
-) -> Result<BinaryMask> {
-    if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
-        return Err(Error::param(
-            "p",
-            format!("the open probability must be in [0, 1], got {p}"),
-        ));
-    }
-    if frames == 0 || height == 0 || width == 0 {
-        return Err(Error::param(
-            "size",
-            format!(
-                "frames, height and width must be at least 1, got {frames} x {height} x {width}"
-            ),
-        ));
-    }
-    if frames
-        .checked_mul(height)
-        .and_then(|n| n.checked_mul(width))
-        .is_none_or(|n| n > 1 << 32)
-    {
-        return Err(Error::param("size", "the mask would exceed 2^32 elements"));
-    }
-    let mut mask = BinaryMask::zeros((frames, height, width));
-    mask.axis_iter_mut(Axis(1))
-        .into_par_iter()
-        .enumerate()
-        .for_each(|(y, mut plane)| {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            rng.set_stream(y as u64);
-            for t in 0..frames {
-                for x in 0..width {
-                    plane[[t, x]] = u8::from(rng.random_bool(p));
-                }
-            }
-        });
-    Ok(mask)
-}
 
 /// Parameters of the P2C2 reconstruction.
 ///

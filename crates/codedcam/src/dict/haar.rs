@@ -1,4 +1,4 @@
-//! The orthonormal 3D Haar dictionary for any patch size (unbalanced Haar, ALGORITHMS.md §7(a)).
+//! The orthonormal 3D Haar dictionary for any patch size (unbalanced Haar).
 //!
 //! **1D structure.** An axis of length `n` is split top-down: an interval of length `m > 1` splits into a left
 //! part of `n_L = ceil(m/2)` samples and a right part of `n_R = m − n_L` (Girardi–Sweldens / Fryzlewicz unbalanced

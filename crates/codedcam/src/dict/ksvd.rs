@@ -1,5 +1,5 @@
 //! Dictionary learning by approximate K-SVD (Aharon–Elad–Bruckstein 2006; Rubinstein–Zibulevsky–Elad 2008),
-//! following ksvdbox's `ksvd.m` (ALGORITHMS.md §6).
+//! following Rubinstein's ksvdbox `ksvd.m`.
 //!
 //! Each iteration:
 //! 1. sparse-codes every training signal with [`BatchOmp`] (sparsity- or error-limited, [`KsvdParams::coding`]);

@@ -13,8 +13,8 @@ const EXHAUSTIVE_LIMIT: u128 = 200_000;
 
 /// Flutter shutter: one global binary code `c(t)` applied to every pixel (Raskar et al. 2006).
 ///
-/// For `T = 52` the code is Raskar's published one; otherwise it is searched as in the MERL script
-/// (ALGORITHMS.md §1): `k = round(T/2)` ones with the first and last chop open, zero-padded to `16·T`, keeping
+/// For `T = 52` the code is Raskar's published one; otherwise it is searched as in the authors' MERL script
+/// (Raskar, Agrawal, Tumblin, SIGGRAPH 2006): `k = round(T/2)` ones with the first and last chop open, zero-padded to `16·T`, keeping
 /// the code whose smallest DFT magnitude is largest (ties broken by the lower variance of the magnitudes).
 /// The search is exhaustive when `C(T-2, k-2) ≤ 200 000`, otherwise `draws` random codes from `seed`.
 ///

@@ -3,7 +3,7 @@ use crate::video::BinaryMask;
 use crate::{Error, Result};
 use ndarray::Array2;
 
-/// Grid (flexible-voxels) shutter of Gupta et al. 2010 (ALGORITHMS.md §3).
+/// Grid (flexible-voxels) shutter of Gupta et al. 2010 (ECCV).
 ///
 /// The image is tiled by `b × b` blocks; the frame is split into `K = b²` slots (slot `j` covers sub-frames
 /// `⌊jT/K⌋ .. ⌊(j+1)T/K⌋`), and pixel `(i, j)` of each block integrates during slot `slot_matrix(b)[i][j]`, so each

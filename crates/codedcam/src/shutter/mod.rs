@@ -13,6 +13,8 @@
 //! | `coded-rolling` | [`CodedRolling`] | interlaced row readout: row `y` exposes in slot `y mod K` (Gu et al. 2010) |
 //! | `grid` | [`Grid`] | flexible-voxels blocks: each pixel of a `b × b` block in its own slot (Gupta et al. 2010) |
 //! | `pixel-bump` | [`PixelBump`] | the paper's: one bump of length L per pixel, every `M × M` window covering all T |
+//! | `thin-out` | [`ThinOut`] | the camera's draft mode: pixel `(y, x)` in slot `(y mod k_y)·k_x + (x mod k_x)` |
+//! | `bernoulli` | [`random_binary_mask`] | P2C2's i.i.d. random code (Reddy et al. 2011), many switches per frame |
 //!
 //! ```
 //! use codedcam::shutter::{check, PixelBump, Shutter};
@@ -21,19 +23,24 @@
 //! assert!(report.all_hold());
 //! ```
 
+mod bernoulli;
 mod check;
 mod flutter;
 mod global;
 mod grid;
 mod pixel_bump;
 mod rolling;
+mod thin_out;
 
+pub use bernoulli::random_binary_mask;
+use bernoulli::Bernoulli;
 pub use check::{check, check_f32, ConstraintCheck, ConstraintReport};
 pub use flutter::{flutter_code, Flutter, RASKAR_CODE_52};
 pub use global::Global;
 pub use grid::{slot_matrix, Grid};
 pub use pixel_bump::PixelBump;
 pub use rolling::{CodedRolling, Rolling};
+pub use thin_out::ThinOut;
 
 use crate::video::BinaryMask;
 use crate::{Error, Result};
@@ -75,10 +82,10 @@ pub enum ShutterKind {
     Grid,
     /// [`PixelBump`].
     PixelBump,
-    /// The camera's thin-out (draft) mode, [`crate::baseline::thin_out::ThinOut`]: not one of the paper's
+    /// The camera's thin-out (draft) mode, [`ThinOut`]: not one of the paper's
     /// six, so not in [`ShutterKind::ALL`].
     ThinOut,
-    /// P2C2's i.i.d. Bernoulli(0.5) per-pixel code, [`crate::baseline::p2c2::random_binary_mask`]: many
+    /// P2C2's i.i.d. Bernoulli(0.5) per-pixel code, [`random_binary_mask`]: many
     /// switches per frame, so it breaks the single-bump constraint; not in [`ShutterKind::ALL`].
     Bernoulli,
 }
@@ -223,7 +230,7 @@ impl ShutterSpec {
             }),
             ShutterKind::ThinOut => {
                 let k = self.order.unwrap_or(if t >= 9 { 3 } else { 2 });
-                Box::new(crate::baseline::thin_out::ThinOut {
+                Box::new(ThinOut {
                     frames: t,
                     factor_y: k,
                     factor_x: k,
@@ -279,21 +286,4 @@ pub(crate) fn check_bump(bump: usize, frames: usize) -> Result<()> {
         ));
     }
     Ok(())
-}
-
-/// P2C2's per-pixel Bernoulli(0.5) code as a [`Shutter`] (see [`ShutterKind::Bernoulli`]).
-#[derive(Debug, Clone, Copy)]
-struct Bernoulli {
-    frames: usize,
-}
-
-impl Shutter for Bernoulli {
-    fn frames(&self) -> usize {
-        self.frames
-    }
-
-    fn generate(&self, height: usize, width: usize, seed: u64) -> Result<BinaryMask> {
-        check_size(self.frames, height, width)?;
-        crate::baseline::p2c2::random_binary_mask(self.frames, height, width, 0.5, seed)
-    }
 }

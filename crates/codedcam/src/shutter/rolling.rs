@@ -6,7 +6,7 @@ use crate::{Error, Result};
 ///
 /// The start drifts linearly down the image, `s(y) = round(y · δ)`. With `skew: None`, `δ = (T − L)/(H − 1)`,
 /// so the first row opens at sub-frame 0 and the last row's bump ends with the frame (the skew is visible
-/// across the image; ALGORITHMS.md §2b). A given `skew` is `δ` in sub-frames per row; starts past `T − L` wrap
+/// across the image). A given `skew` is `δ` in sub-frames per row; starts past `T − L` wrap
 /// around modulo `T − L + 1`, as the readout of the next frame would.
 ///
 /// ```
@@ -57,7 +57,7 @@ impl Shutter for Rolling {
     }
 }
 
-/// Coded rolling shutter in its interlaced high-speed mode (Gu et al. 2010; ALGORITHMS.md §2c).
+/// Coded rolling shutter in its interlaced high-speed mode (Gu et al., ICCP 2010).
 ///
 /// Rows are read as `K` interlaced sub-images; row `y` belongs to sub-image `k = y mod K`, which integrates
 /// during the `k`-th of `K` equal slots of the frame: `S[t, y, x] = 1` iff `⌊t·K/T⌋ = y mod K`. The

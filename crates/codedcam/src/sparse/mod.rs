@@ -6,7 +6,7 @@
 //!   once and the correlations `α0 = Dᵀx` of many signals computed as blocked GEMMs; the workhorse of K-SVD.
 //!
 //! Atoms are the **rows** of a `(K, n)` matrix (the layout of [`crate::dict::Dictionary`]); signals are the rows of
-//! a `(P, n)` matrix. Both stopping modes of ALGORITHMS.md §6 are available through [`OmpParams`]:
+//! a `(P, n)` matrix. Both usual stopping modes (Rubinstein et al. 2008) are available through [`OmpParams`]:
 //!
 //! * sparsity-limited: stop when `|I| = T0`;
 //! * error-limited: stop when the squared residual norm `e ≤ ε²`, or at `max_atoms`.
