@@ -497,9 +497,11 @@ fn options(
     clip: bool,
 ) -> SolverOptions {
     SolverOptions {
-        sparsity,
-        tolerance,
-        stride,
+        omp: codedcam::solve::OmpSettings {
+            sparsity,
+            tolerance,
+            stride,
+        },
         iterations,
         tv_weight,
         tv_weight_final,
@@ -1428,9 +1430,9 @@ fn defaults(py: Python<'_>) -> PyResult<Py<PyAny>> {
     let l = LearnSpec::new(0, 0);
     let g = o.gap_tv();
     let d = PyDict::new(py);
-    d.set_item("sparsity", o.sparsity)?;
-    d.set_item("tolerance", o.tolerance)?;
-    d.set_item("stride", o.stride)?;
+    d.set_item("sparsity", o.omp.sparsity)?;
+    d.set_item("tolerance", o.omp.tolerance)?;
+    d.set_item("stride", o.omp.stride)?;
     d.set_item("iterations", g.iterations)?;
     d.set_item("tv_weight", g.tv_weight)?;
     d.set_item("tv_weight_final", g.tv_weight_final)?;

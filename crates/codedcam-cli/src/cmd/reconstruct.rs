@@ -5,7 +5,7 @@ use codedcam::colour::{Bayer, ColourMethod, ColourOptions, Demosaic, JointParams
 use codedcam::solve::method::{
     self, Preset, Solver, SolverInfo, SolverOptions, SolverProgress, WarmStart,
 };
-use codedcam::solve::patch_sparse::PatchSparseParams;
+use codedcam::solve::patch_sparse::{OmpSettings, PatchSparseParams};
 use codedcam::video::{fmt_shape, Video};
 use std::path::PathBuf;
 
@@ -49,24 +49,31 @@ impl From<SolverArg> for Solver {
 #[derive(Debug, Args, Clone)]
 pub struct OmpArgs {
     /// OMP: at most this many atoms per patch
-    #[arg(long, value_name = "S", default_value_t = SolverOptions::default().sparsity)]
+    #[arg(long, value_name = "S", default_value_t = OmpSettings::default().sparsity)]
     pub sparsity: usize,
     /// OMP: stop a patch once its residual norm is at most E times the norm of its coded patch (relative)
-    #[arg(long, value_name = "E", default_value_t = SolverOptions::default().tolerance)]
+    #[arg(long, value_name = "E", default_value_t = OmpSettings::default().tolerance)]
     pub tolerance: f32,
     /// OMP: patch step in pixels (1 = every overlapping patch; at most M); the last row and column of
     /// patches always touch the border
-    #[arg(long, value_name = "K", default_value_t = SolverOptions::default().stride)]
+    #[arg(long, value_name = "K", default_value_t = OmpSettings::default().stride)]
     pub stride: usize,
 }
 
 impl OmpArgs {
-    /// The solver settings of these flags (the other settings at their defaults).
-    pub fn options(&self, threads: Option<usize>) -> SolverOptions {
-        SolverOptions {
+    /// The OMP settings of these flags.
+    pub fn settings(&self) -> OmpSettings {
+        OmpSettings {
             sparsity: self.sparsity,
             tolerance: self.tolerance,
             stride: self.stride,
+        }
+    }
+
+    /// The solver settings of these flags (the other settings at their defaults).
+    pub fn options(&self, threads: Option<usize>) -> SolverOptions {
+        SolverOptions {
+            omp: self.settings(),
             threads,
             ..SolverOptions::default()
         }

@@ -8,7 +8,8 @@ use crate::error::{Error, Result};
 use crate::scene::{self, SceneKind};
 use crate::sensing::{CodedExposure, NoiseModel, Sensor};
 use crate::shutter::ShutterSpec;
-use crate::solve::patch_sparse::{self, PatchSparseParams, Tolerance};
+use crate::solve::patch_sparse;
+pub use crate::solve::patch_sparse::OmpSettings;
 use crate::sparse::OmpParams;
 use crate::video::{BinaryMask, CodedImage, Video};
 use ndarray::{s, Array2, ArrayView2, ArrayView3};
@@ -109,50 +110,6 @@ pub fn first_frames(scene: &StudyScene, frames: usize, patch: usize) -> Result<V
     }
     crate::video::check_finite("video", scene.video.view())?;
     Ok(scene.video.slice(s![..frames, .., ..]).to_owned())
-}
-
-/// The OMP settings of a study (see [`PatchSparseParams`]).
-///
-/// ```
-/// let o = codedcam::experiment::OmpSettings::default();
-/// assert_eq!((o.sparsity, o.stride), (10, 1));
-/// ```
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OmpSettings {
-    /// Largest number of atoms per patch.
-    pub sparsity: usize,
-    /// Relative residual tolerance `ρ`.
-    pub tolerance: f32,
-    /// Patch stride.
-    pub stride: usize,
-}
-
-impl Default for OmpSettings {
-    fn default() -> Self {
-        OmpSettings {
-            sparsity: 10,
-            tolerance: 1e-3,
-            stride: 1,
-        }
-    }
-}
-
-impl OmpSettings {
-    /// The solver parameters.
-    ///
-    /// ```
-    /// let p = codedcam::experiment::OmpSettings { sparsity: 5, tolerance: 0.01, stride: 2 }.params();
-    /// assert_eq!((p.sparsity, p.stride), (5, 2));
-    /// ```
-    pub fn params(&self) -> PatchSparseParams {
-        PatchSparseParams {
-            sparsity: self.sparsity,
-            tolerance: Tolerance::Relative(self.tolerance),
-            stride: self.stride,
-            ..PatchSparseParams::default()
-        }
-    }
 }
 
 /// How a study trains a K-SVD dictionary for itself (sizes, patch sizes or `T` that no built-in dictionary

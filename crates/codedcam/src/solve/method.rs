@@ -17,7 +17,7 @@
 //! ```
 
 use super::gap_tv::{self, GapTvInfo, GapTvParams};
-use super::patch_sparse::{self, PatchSparseInfo, PatchSparseParams, Tile, Tolerance};
+use super::patch_sparse::{self, OmpSettings, PatchSparseInfo, PatchSparseParams, Tile};
 use super::pnp::{self, PnpInfo, PnpParams, Stage};
 use super::prior::{LowRankDenoiser, LowRankParams, Tv3Denoiser};
 use crate::baseline::flexible_voxels::{self as fv, FlexibleVoxelsInfo, FlexibleVoxelsParams};
@@ -234,17 +234,13 @@ impl std::str::FromStr for Solver {
 ///
 /// ```
 /// let o = codedcam::solve::method::SolverOptions::default();
-/// assert_eq!((o.sparsity, o.tolerance, o.stride, o.clip), (10, 1e-3, 1, true));
+/// assert_eq!((o.omp.sparsity, o.omp.tolerance, o.omp.stride, o.clip), (10, 1e-3, 1, true));
 /// assert_eq!(o.gap_tv().iterations, 50);
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolverOptions {
-    /// OMP: at most this many atoms per patch.
-    pub sparsity: usize,
-    /// OMP: stop a patch once its residual norm is at most this times the norm of its coded patch.
-    pub tolerance: f32,
-    /// OMP: patch step in pixels (`1..=M`).
-    pub stride: usize,
+    /// OMP (and desci's OMP warm start): sparsity, tolerance and stride.
+    pub omp: OmpSettings,
     /// GAP-TV: iterations [default: [`GapTvParams`]'s].
     pub iterations: Option<usize>,
     /// GAP-TV: TV weight at the first iteration [default 0.4]; alone, it is also the last iteration's.
@@ -267,14 +263,8 @@ pub struct SolverOptions {
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        let omp = PatchSparseParams::default();
-        let Tolerance::Relative(tolerance) = omp.tolerance else {
-            unreachable!("the default OMP tolerance is relative")
-        };
         SolverOptions {
-            sparsity: omp.sparsity,
-            tolerance,
-            stride: omp.stride,
+            omp: OmpSettings::default(),
             iterations: None,
             tv_weight: None,
             tv_weight_final: None,
@@ -304,16 +294,14 @@ impl SolverOptions {
     /// The OMP parameters.
     ///
     /// ```
-    /// let p = codedcam::solve::method::SolverOptions { stride: 2, ..Default::default() }.patch_sparse();
-    /// assert_eq!(p.stride, 2);
+    /// use codedcam::solve::{method::SolverOptions, OmpSettings};
+    /// let o = SolverOptions { omp: OmpSettings { stride: 2, ..Default::default() }, ..Default::default() };
+    /// assert_eq!(o.patch_sparse().stride, 2);
     /// ```
     pub fn patch_sparse(&self) -> PatchSparseParams {
         PatchSparseParams {
-            sparsity: self.sparsity,
-            tolerance: Tolerance::Relative(self.tolerance),
-            stride: self.stride,
             threads: self.threads,
-            ..PatchSparseParams::default()
+            ..self.omp.params()
         }
     }
 
@@ -414,7 +402,7 @@ impl SolverOptions {
     ///
     /// ```
     /// use codedcam::solve::method::{Solver, SolverOptions};
-    /// let o = SolverOptions { sparsity: 0, ..Default::default() };
+    /// let o = SolverOptions { omp: codedcam::solve::OmpSettings { sparsity: 0, ..Default::default() }, ..Default::default() };
     /// assert!(o.validate(Solver::Omp).is_err());
     /// assert!(o.validate(Solver::GapTv).is_ok());
     /// ```

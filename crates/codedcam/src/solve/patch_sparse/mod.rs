@@ -98,6 +98,59 @@ impl Tolerance {
     }
 }
 
+/// The OMP settings a user chooses (the command line's `--sparsity`, `--tolerance`, `--stride`, Python's
+/// `sparsity=`, `tolerance=`, `stride=`, a study configuration's `[omp]` table): the one place their defaults
+/// are defined. [`OmpSettings::params`] gives the solver's full parameters.
+///
+/// ```
+/// use codedcam::solve::patch_sparse::{OmpSettings, PatchSparseParams};
+/// let o = OmpSettings::default();
+/// assert_eq!((o.sparsity, o.tolerance, o.stride), (10, 1e-3, 1));
+/// assert_eq!(o.params(), PatchSparseParams::default());
+/// let p = OmpSettings { sparsity: 5, tolerance: 0.01, stride: 2 }.params();
+/// assert_eq!((p.sparsity, p.stride), (5, 2));
+/// ```
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OmpSettings {
+    /// Largest number of atoms per patch.
+    pub sparsity: usize,
+    /// Relative residual tolerance `ρ`: a patch stops once its residual norm is at most `ρ` times the norm of
+    /// its coded patch.
+    pub tolerance: f32,
+    /// Patch stride in pixels (`1..=M`).
+    pub stride: usize,
+}
+
+impl Default for OmpSettings {
+    fn default() -> Self {
+        OmpSettings {
+            sparsity: 10,
+            tolerance: 1e-3,
+            stride: 1,
+        }
+    }
+}
+
+impl OmpSettings {
+    /// The solver's parameters: these settings, the others at their defaults.
+    ///
+    /// ```
+    /// let p = codedcam::solve::patch_sparse::OmpSettings { sparsity: 4, ..Default::default() }.params();
+    /// assert_eq!(p.sparsity, 4);
+    /// ```
+    pub fn params(&self) -> PatchSparseParams {
+        PatchSparseParams {
+            sparsity: self.sparsity,
+            tolerance: Tolerance::Relative(self.tolerance),
+            stride: self.stride,
+            threads: None,
+            progress_interval: 1000,
+            kernel: None,
+        }
+    }
+}
+
 /// Parameters of [`reconstruct`].
 ///
 /// ```
@@ -127,14 +180,7 @@ pub struct PatchSparseParams {
 
 impl Default for PatchSparseParams {
     fn default() -> Self {
-        PatchSparseParams {
-            sparsity: 10,
-            tolerance: Tolerance::Relative(1e-3),
-            stride: 1,
-            threads: None,
-            progress_interval: 1000,
-            kernel: None,
-        }
+        OmpSettings::default().params()
     }
 }
 
