@@ -420,7 +420,7 @@ fn lookup(
     rows: &[HashMap<String, String>],
     keys: &[&str],
     metric: &str,
-) -> impl Fn(&[&str]) -> f64 {
+) -> impl Fn(&[&str]) -> f64 + use<> {
     let m = means(rows, keys, metric);
     move |k: &[&str]| {
         let k: Vec<String> = k.iter().map(|s| s.to_string()).collect();

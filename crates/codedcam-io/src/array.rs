@@ -396,7 +396,7 @@ pub enum Array {
 }
 
 macro_rules! each {
-    ($self:expr, $a:ident => $body:expr) => {
+    ($self:expr_2021, $a:ident => $body:expr_2021) => {
         match $self {
             Array::U8($a) => $body,
             Array::U16($a) => $body,
@@ -588,14 +588,14 @@ impl Array {
         };
         let out: ArrayD<u8> = match (self, scale) {
             (Array::U8(a), Scale::Raw) => {
-                if let Some((i, v)) = a.indexed_iter().find(|(_, &v)| v > 1) {
+                if let Some((i, v)) = a.indexed_iter().find(|&(_, &v)| v > 1) {
                     return Err(bad(i.slice().to_vec(), v.to_string()));
                 }
                 a.clone()
             }
             _ => {
                 let f = self.to_f32(scale);
-                if let Some((i, _)) = f.indexed_iter().find(|(_, &v)| v != 0.0 && v != 1.0) {
+                if let Some((i, _)) = f.indexed_iter().find(|&(_, &v)| v != 0.0 && v != 1.0) {
                     let raw = each!(self, a => a[i.slice()].to_string());
                     return Err(bad(i.slice().to_vec(), raw));
                 }

@@ -89,7 +89,7 @@ pub fn load_colour_video(path: impl AsRef<Path>, var: Option<&str>) -> Result<Co
         .map_err(|e| parameter(path, e.to_string()))?;
     if let Some(((t, y, x, c), v)) = video
         .indexed_iter()
-        .find(|(_, &p)| !(0.0..=1.0).contains(&p))
+        .find(|&(_, &p)| !(0.0..=1.0).contains(&p))
     {
         return Err(parameter(
             path,

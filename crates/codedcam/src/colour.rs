@@ -280,7 +280,7 @@ pub fn check_colour_video(what: &str, video: ArrayView4<'_, f32>) -> Result<()> 
     check_plane_size(what, h, w)?;
     if let Some(((t, y, x, c), v)) = video
         .indexed_iter()
-        .find(|(_, &p)| !(0.0..=1.0).contains(&p))
+        .find(|&(_, &p)| !(0.0..=1.0).contains(&p))
     {
         return Err(Error::param(
             what,

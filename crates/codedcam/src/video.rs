@@ -56,7 +56,7 @@ pub fn check_finite<D: Dimension>(what: &str, a: ArrayView<'_, f32, D>) -> Resul
 pub fn check_unit_range(what: &str, video: ndarray::ArrayView3<'_, f32>) -> Result<()> {
     if let Some(((t, y, x), val)) = video
         .indexed_iter()
-        .find(|(_, &p)| !(0.0..=1.0).contains(&p))
+        .find(|&(_, &p)| !(0.0..=1.0).contains(&p))
     {
         return Err(Error::param(
             what,

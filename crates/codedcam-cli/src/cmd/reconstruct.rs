@@ -839,7 +839,7 @@ pub(super) fn solver_context(s: Solver) -> &'static str {
 pub(super) fn warn_never_open(op: &codedcam::sensing::CodedExposure) {
     let g = op.gram_diagonal();
     let count = g.iter().filter(|&&v| v == 0.0).count();
-    if let Some(((y, x), _)) = g.indexed_iter().find(|(_, &v)| v == 0.0) {
+    if let Some(((y, x), _)) = g.indexed_iter().find(|&(_, &v)| v == 0.0) {
         eprintln!("warning: {count} mask pixel(s) are never open (first at (y, x) = ({y}, {x}))");
     }
 }

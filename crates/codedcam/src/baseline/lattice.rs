@@ -182,7 +182,7 @@ impl Lattice {
         let (py, px) = member.dim();
         let pts: Vec<(i64, i64)> = member
             .indexed_iter()
-            .filter(|(_, &m)| m)
+            .filter(|&(_, &m)| m)
             .map(|((y, x), _)| (y as i64, x as i64))
             .collect();
         let &origin = pts.first()?;

@@ -67,7 +67,7 @@ pub fn unit_from_u16(raw: ArrayView2<'_, u16>, bits: u32) -> Result<Array2<f32>>
         ));
     }
     let max = ((1u32 << bits) - 1) as u16;
-    if let Some(((y, x), v)) = raw.indexed_iter().find(|(_, &v)| v > max) {
+    if let Some(((y, x), v)) = raw.indexed_iter().find(|&(_, &v)| v > max) {
         return Err(Error::param(
             "bits",
             format!(

@@ -174,7 +174,7 @@ pub fn modulator_frames(mask: &BinaryMask, placement: &Placement) -> Result<Arra
             mask.shape(),
         ));
     }
-    if let Some((idx, v)) = mask.indexed_iter().find(|(_, &v)| v > 1) {
+    if let Some((idx, v)) = mask.indexed_iter().find(|&(_, &v)| v > 1) {
         return Err(Error::param(
             "mask",
             format!("a modulator mask must be binary (0 or 1); found {v} at (t, y, x) = {idx:?}"),
@@ -244,7 +244,7 @@ pub fn pack_bitplanes(frames: ArrayView3<'_, u8>) -> Result<Array4<u8>> {
     if t == 0 {
         return Err(Error::shape("frames", "at least one frame", frames.shape()));
     }
-    if let Some((idx, v)) = frames.indexed_iter().find(|(_, &v)| v > 1) {
+    if let Some((idx, v)) = frames.indexed_iter().find(|&(_, &v)| v > 1) {
         return Err(Error::param(
             "mask",
             format!("bit planes must be binary (0 or 1); found {v} at (t, y, x) = {idx:?}"),

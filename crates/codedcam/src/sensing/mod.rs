@@ -167,7 +167,7 @@ impl Mask {
         check_finite("mask", values.view())?;
         if let Some(((t, y, x), v)) = values
             .indexed_iter()
-            .find(|(_, &v)| !(0.0..=1.0).contains(&v))
+            .find(|&(_, &v)| !(0.0..=1.0).contains(&v))
         {
             return Err(crate::Error::param(
                 "mask",

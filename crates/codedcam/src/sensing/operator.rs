@@ -48,7 +48,7 @@ impl CodedExposure {
         check_finite("mask", mask.view())?;
         if let Some((idx, v)) = mask
             .indexed_iter()
-            .find(|(_, &v)| !(0.0..=1.0).contains(&v))
+            .find(|&(_, &v)| !(0.0..=1.0).contains(&v))
         {
             return Err(Error::param(
                 "mask",
@@ -69,7 +69,7 @@ impl CodedExposure {
     /// assert!(codedcam::sensing::CodedExposure::from_binary(&m).is_ok());
     /// ```
     pub fn from_binary(mask: &BinaryMask) -> Result<Self> {
-        if let Some((idx, v)) = mask.indexed_iter().find(|(_, &v)| v > 1) {
+        if let Some((idx, v)) = mask.indexed_iter().find(|&(_, &v)| v > 1) {
             return Err(Error::param(
                 "mask",
                 format!("a binary mask holds only 0 and 1; found {v} at (t, y, x) = {idx:?}"),

@@ -287,7 +287,7 @@ fn check_impl<V: Copy>(
         let bad = missing.iter().filter(|&&c| c > 0).count();
         let first = missing
             .indexed_iter()
-            .find(|(_, &c)| c > 0)
+            .find(|&(_, &c)| c > 0)
             .map(|((y0, x0), &c)| {
                 (
                     vec![y0, x0],

@@ -513,7 +513,7 @@ fn run_atoms(
     check_finite("mask", mask)?;
     if let Some((idx, v)) = mask
         .indexed_iter()
-        .find(|(_, &v)| !(0.0..=1.0).contains(&v))
+        .find(|&(_, &v)| !(0.0..=1.0).contains(&v))
     {
         return Err(Error::param(
             "mask",
