@@ -66,12 +66,14 @@ pub(crate) fn to_bf16_pairs(t: &[f32], h: &mut [u16]) {
 /// # Safety
 /// AVX must be available.
 #[inline(always)]
-unsafe fn hmax(v: __m256) -> f32 { unsafe {
-    let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-    let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
-    let m = _mm_max_ss(m, _mm_shuffle_ps::<0b01>(m, m));
-    _mm_cvtss_f32(m)
-}}
+unsafe fn hmax(v: __m256) -> f32 {
+    unsafe {
+        let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+        let m = _mm_max_ss(m, _mm_shuffle_ps::<0b01>(m, m));
+        _mm_cvtss_f32(m)
+    }
+}
 
 impl Pass<'_> {
     /// One exact sweep with the AVX2 + FMA kernel.
