@@ -396,7 +396,7 @@ pub enum Array {
 }
 
 macro_rules! each {
-    ($self:expr_2021, $a:ident => $body:expr_2021) => {
+    ($self:expr, $a:ident => $body:expr) => {
         match $self {
             Array::U8($a) => $body,
             Array::U16($a) => $body,

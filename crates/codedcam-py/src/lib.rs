@@ -1236,7 +1236,7 @@ fn save_dictionary(py: Python<'_>, path: PathBuf, dictionary: &Bound<'_, PyAny>)
 }
 
 macro_rules! save_as {
-    ($py:expr_2021, $path:expr_2021, $a:expr_2021, $($t:ty),*) => {{
+    ($py:expr, $path:expr, $a:expr, $($t:ty),*) => {{
         $(
             if is::<$t>($a) {
                 let r = $a.cast::<PyArrayDyn<$t>>()?.readonly();

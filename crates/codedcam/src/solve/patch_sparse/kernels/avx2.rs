@@ -67,6 +67,7 @@ pub(crate) fn to_bf16_pairs(t: &[f32], h: &mut [u16]) {
 /// AVX must be available.
 #[inline(always)]
 unsafe fn hmax(v: __m256) -> f32 {
+    // SAFETY: the caller guarantees AVX.
     unsafe {
         let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
         let m = _mm_max_ps(m, _mm_movehl_ps(m, m));

@@ -182,7 +182,7 @@ pub(crate) fn update_best(
 }
 
 macro_rules! pass_body {
-    ($self:ident, $best:ident, $invn:ident, $roots:ident, $fma:expr_2021, $first:expr_2021, $w:expr_2021) => {{
+    ($self:ident, $best:ident, $invn:ident, $roots:ident, $fma:expr, $first:expr, $w:expr) => {{
         let n = $self.n;
         let nact = $self.active.len().max(1);
         let lines = $self.bstride.div_ceil(16);
