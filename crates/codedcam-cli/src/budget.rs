@@ -83,10 +83,10 @@ fn cgroup_room() -> Option<u64> {
 pub fn available() -> Option<(u64, &'static str)> {
     let mut best: Option<(u64, &'static str)> = mem_available().map(|b| (b, "MemAvailable"));
     let mut take = |v: Option<u64>, what: &'static str| {
-        if let Some(v) = v {
-            if best.is_none_or(|(b, _)| v < b) {
-                best = Some((v, what));
-            }
+        if let Some(v) = v
+            && best.is_none_or(|(b, _)| v < b)
+        {
+            best = Some((v, what));
         }
     };
     take(cgroup_room(), "the cgroup's memory.max");
@@ -129,15 +129,15 @@ pub fn origin() -> &'static str {
 /// Refuses a working set of `bytes` that does not fit the budget; `what` says what it is for, e.g.
 /// "dict dct (--atoms 1764 of 36 x 1000 x 1000)".
 pub fn check(what: &str, bytes: u128) -> Result<()> {
-    if let Some(b) = memory_budget() {
-        if bytes > b as u128 {
-            bail!(
-                "{what} needs about {} of memory, more than the memory budget of {} ({})",
-                fmt_bytes(bytes),
-                fmt_bytes(b as u128),
-                origin()
-            );
-        }
+    if let Some(b) = memory_budget()
+        && bytes > b as u128
+    {
+        bail!(
+            "{what} needs about {} of memory, more than the memory budget of {} ({})",
+            fmt_bytes(bytes),
+            fmt_bytes(b as u128),
+            origin()
+        );
     }
     Ok(())
 }

@@ -123,10 +123,10 @@ impl Progress {
     }
 
     fn last_line(&self) {
-        if let Some(mut l) = self.lines().take() {
-            if l.written.as_ref() != Some(&(l.pos, l.msg.clone())) {
-                l.write();
-            }
+        if let Some(mut l) = self.lines().take()
+            && l.written.as_ref() != Some(&(l.pos, l.msg.clone()))
+        {
+            l.write();
         }
     }
 

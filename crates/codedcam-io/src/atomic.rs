@@ -549,11 +549,9 @@ impl Outputs {
         for s in &self.staged {
             let backup = s.stage.path().join(".replaced");
             let had = fs::symlink_metadata(&s.target).is_ok();
-            if had {
-                if let Err(e) = fs::rename(&s.target, &backup) {
-                    failure = Some(Error::io(&s.target, "cannot move the old version aside", e));
-                    break;
-                }
+            if had && let Err(e) = fs::rename(&s.target, &backup) {
+                failure = Some(Error::io(&s.target, "cannot move the old version aside", e));
+                break;
             }
             if let Err(e) = fs::rename(s.staged_path(), &s.target) {
                 if had {

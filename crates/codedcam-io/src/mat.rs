@@ -586,16 +586,16 @@ fn inflate(path: &Path, data: &[u8], offset: usize, big: bool) -> Result<Vec<u8>
             )?;
             cap = Some(declared);
         }
-        if let Some(c) = cap {
-            if out.len() > c {
-                return Err(decoding(
-                    path,
-                    format!(
-                        "corrupt compressed element at offset {offset}: it inflates to more than the {c} bytes \
-                         its element tag declares"
-                    ),
-                ));
-            }
+        if let Some(c) = cap
+            && out.len() > c
+        {
+            return Err(decoding(
+                path,
+                format!(
+                    "corrupt compressed element at offset {offset}: it inflates to more than the {c} bytes \
+                     its element tag declares"
+                ),
+            ));
         }
         if out.len() == out.capacity() {
             let grow = out.len().max(1 << 16);
@@ -885,15 +885,14 @@ fn decode_entry(path: &Path, e: &Entry, big: bool) -> Result<Array> {
             ))
         }
     };
-    if class == MatClass::Logical {
-        if let Array::U8(a) = &flat {
-            if let Some(v) = a.iter().find(|&&v| v > 1) {
-                return Err(decoding(
-                    path,
-                    format!("corrupt .mat file: logical variable '{name}' holds {v}"),
-                ));
-            }
-        }
+    if class == MatClass::Logical
+        && let Array::U8(a) = &flat
+        && let Some(v) = a.iter().find(|&&v| v > 1)
+    {
+        return Err(decoding(
+            path,
+            format!("corrupt .mat file: logical variable '{name}' holds {v}"),
+        ));
     }
     Ok(to_row_major(flat))
 }

@@ -404,17 +404,14 @@ mod imp {
                 DType::F32 => read!(f32),
                 DType::F64 => read!(f64),
             };
-            if info.class == MatClass::Logical {
-                if let Array::U8(v) = &a {
-                    if let Some(x) = v.iter().find(|&&x| x > 1) {
-                        return Err(decoding(
-                            path,
-                            format!(
-                                "corrupt MATLAB v7.3 file: logical variable '{name}' holds {x}"
-                            ),
-                        ));
-                    }
-                }
+            if info.class == MatClass::Logical
+                && let Array::U8(v) = &a
+                && let Some(x) = v.iter().find(|&&x| x > 1)
+            {
+                return Err(decoding(
+                    path,
+                    format!("corrupt MATLAB v7.3 file: logical variable '{name}' holds {x}"),
+                ));
             }
             Ok(crate::mat::to_row_major(a))
         }

@@ -159,16 +159,14 @@ pub(crate) fn read_typed(path: &Path) -> Result<(Array, bool)> {
     f.read_exact(&mut raw)
         .map_err(|e| Error::io(path, "cannot read the data", e))?;
     let dims: Vec<usize> = shape.iter().map(|&d| d as usize).collect();
-    if is_bool {
-        if let Some(i) = raw.iter().position(|&b| b > 1) {
-            return Err(decoding(
-                path,
-                format!(
-                    "corrupt bool .npy: byte {} at flat index {i} is neither 0 nor 1",
-                    raw[i]
-                ),
-            ));
-        }
+    if is_bool && let Some(i) = raw.iter().position(|&b| b > 1) {
+        return Err(decoding(
+            path,
+            format!(
+                "corrupt bool .npy: byte {} at flat index {i} is neither 0 nor 1",
+                raw[i]
+            ),
+        ));
     }
     if is_half {
         let v: Vec<f32> = raw

@@ -669,18 +669,18 @@ pub fn load_scenes(s: &Scenes, frames: usize, var: Option<&str>) -> Result<Vec<S
         let bytes = [s.builtin + 4, frames, s.size, s.size]
             .iter()
             .fold(4u128, |acc, &d| acc.saturating_mul(d as u128));
-        if let Some(b) = crate::limits::memory_budget() {
-            if bytes > b as u128 {
-                bail!(
-                    "{} built-in scenes of {frames} x {} x {} ([scenes] builtin / size) needs about {} of \
-                     memory, more than the memory budget of {}",
-                    s.builtin,
-                    s.size,
-                    s.size,
-                    crate::limits::fmt_bytes(bytes),
-                    crate::limits::fmt_bytes(b as u128)
-                );
-            }
+        if let Some(b) = crate::limits::memory_budget()
+            && bytes > b as u128
+        {
+            bail!(
+                "{} built-in scenes of {frames} x {} x {} ([scenes] builtin / size) needs about {} of \
+                 memory, more than the memory budget of {}",
+                s.builtin,
+                s.size,
+                s.size,
+                crate::limits::fmt_bytes(bytes),
+                crate::limits::fmt_bytes(b as u128)
+            );
         }
         return experiment::builtin_scenes(s.builtin, frames, s.size)
             .context("the built-in scenes ([scenes] builtin / size)");
@@ -1011,10 +1011,11 @@ where
             append_row(&csv_path, new.row)
         },
         &|e| {
-            if let Event::Planned { done, todo } = e {
-                if resume && done > 0 {
-                    events(Progress::Resuming { dir, done, todo });
-                }
+            if let Event::Planned { done, todo } = e
+                && resume
+                && done > 0
+            {
+                events(Progress::Resuming { dir, done, todo });
             }
             events(Progress::Cells(e));
         },

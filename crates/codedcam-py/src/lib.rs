@@ -460,12 +460,12 @@ fn simulate(
         d.set_item("truth", sim.truth.into_pyarray(py))?;
         sim.capture
     } else {
-        if let Ok(a) = video.getattr("ndim").and_then(|n| n.extract::<usize>()) {
-            if a == 4 {
-                return Err(PyValueError::new_err(
-                    "video: a colour video (T, H, W, 3) is captured through a Bayer pattern: give bayer='rggb' (or bggr, grbg, gbrg)",
-                ));
-            }
+        if let Ok(a) = video.getattr("ndim").and_then(|n| n.extract::<usize>())
+            && a == 4
+        {
+            return Err(PyValueError::new_err(
+                "video: a colour video (T, H, W, 3) is captured through a Bayer pattern: give bayer='rggb' (or bggr, grbg, gbrg)",
+            ));
         }
         let v = array::<f32, ndarray::Ix3>(video, "video", "(T, H, W)")?;
         let view = v.as_array();

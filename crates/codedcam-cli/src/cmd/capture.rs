@@ -102,10 +102,10 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
 /// Parses `AxB` (e.g. `8.8x6.6` or `1280x720`).
 pub fn parse_pair<T: std::str::FromStr>(s: &str, flag: &str, what: &str) -> Result<(T, T)> {
     let parts: Vec<&str> = s.split(['x', 'X']).collect();
-    if parts.len() == 2 {
-        if let (Ok(a), Ok(b)) = (parts[0].trim().parse(), parts[1].trim().parse()) {
-            return Ok((a, b));
-        }
+    if parts.len() == 2
+        && let (Ok(a), Ok(b)) = (parts[0].trim().parse(), parts[1].trim().parse())
+    {
+        return Ok((a, b));
     }
     bail!("{flag}: expected {what} as AxB (e.g. 8.8x6.6), got {s:?}")
 }
@@ -113,10 +113,10 @@ pub fn parse_pair<T: std::str::FromStr>(s: &str, flag: &str, what: &str) -> Resu
 /// Parses `X,Y`.
 pub fn parse_xy(s: &str, flag: &str) -> Result<(usize, usize)> {
     let parts: Vec<&str> = s.split(',').collect();
-    if parts.len() == 2 {
-        if let (Ok(a), Ok(b)) = (parts[0].trim().parse(), parts[1].trim().parse()) {
-            return Ok((a, b));
-        }
+    if parts.len() == 2
+        && let (Ok(a), Ok(b)) = (parts[0].trim().parse(), parts[1].trim().parse())
+    {
+        return Ok((a, b));
     }
     bail!("{flag}: expected X,Y (two whole numbers of pixels), got {s:?}")
 }

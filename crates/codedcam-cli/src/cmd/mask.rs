@@ -133,10 +133,10 @@ pub fn run(cmd: MaskCommand) -> Result<ExitCode> {
             if raw.is_empty() {
                 bail!("{}: the mask is empty (MASK)", a.mask.display());
             }
-            if let Some(l) = a.bump {
-                if l > t {
-                    bail!("--bump {l} is longer than the mask's {t} sub-frames");
-                }
+            if let Some(l) = a.bump
+                && l > t
+            {
+                bail!("--bump {l} is longer than the mask's {t} sub-frames");
             }
             if a.patch > h.min(w) {
                 bail!(

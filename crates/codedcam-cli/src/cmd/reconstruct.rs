@@ -389,25 +389,25 @@ pub(super) struct Setup {
 pub fn run(a: ReconstructArgs) -> Result<()> {
     let threads = crate::budget::threads(a.threads)?;
     reject_ignored_flags(&a, Solver::from(a.solver))?;
-    if a.calibration.is_none() {
-        if let Some(capture) = super::reconstruct_capture::Capture::detect(&a)? {
-            if a.bayer.is_some() {
-                bail!(
-                    "--bayer applies to one coded image (CODED {} is a whole capture); pick one with --index I",
-                    a.coded.display()
-                );
-            }
-            if a.report {
-                bail!(
-                    "--report applies to one coded image (CODED {} is a whole capture); pick one with \
-                     --index I, or run `codedcam report` on a single reconstruction",
-                    a.coded.display()
-                );
-            }
-            let mask = input::mask(&a.mask, a.mask_var.as_deref(), "--mask")?;
-            let setup = setup(&a, mask, threads)?;
-            return super::reconstruct_capture::run(&a, capture, setup);
+    if a.calibration.is_none()
+        && let Some(capture) = super::reconstruct_capture::Capture::detect(&a)?
+    {
+        if a.bayer.is_some() {
+            bail!(
+                "--bayer applies to one coded image (CODED {} is a whole capture); pick one with --index I",
+                a.coded.display()
+            );
         }
+        if a.report {
+            bail!(
+                "--report applies to one coded image (CODED {} is a whole capture); pick one with \
+                 --index I, or run `codedcam report` on a single reconstruction",
+                a.coded.display()
+            );
+        }
+        let mask = input::mask(&a.mask, a.mask_var.as_deref(), "--mask")?;
+        let setup = setup(&a, mask, threads)?;
+        return super::reconstruct_capture::run(&a, capture, setup);
     }
     let staged = stage_outputs(&a)?;
     if a.bayer.is_some() && staged.tiff {

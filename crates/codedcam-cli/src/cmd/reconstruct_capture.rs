@@ -310,10 +310,10 @@ pub fn run(a: &ReconstructArgs, capture: Capture, setup: Setup) -> Result<()> {
             fmt_shape(&[t, h, w])
         );
     }
-    if let Some(d) = a.coded_divide {
-        if !(d.is_finite() && d > 0.0) {
-            bail!("--coded-divide must be a positive number, got {d}");
-        }
+    if let Some(d) = a.coded_divide
+        && !(d.is_finite() && d > 0.0)
+    {
+        bail!("--coded-divide must be a positive number, got {d}");
     }
     let n = capture.len();
     let staged = stage(a)?;

@@ -88,13 +88,13 @@ impl FlexibleVoxelsParams {
     /// ```
     pub fn validate(&self) -> Result<()> {
         self.flow.validate()?;
-        if let Some(s) = self.prefilter {
-            if !(s.is_finite() && (0.0..=64.0).contains(&s)) {
-                return Err(Error::param(
-                    "prefilter",
-                    format!("the flow pre-filter sigma must be in [0, 64] pixels, got {s}"),
-                ));
-            }
+        if let Some(s) = self.prefilter
+            && !(s.is_finite() && (0.0..=64.0).contains(&s))
+        {
+            return Err(Error::param(
+                "prefilter",
+                format!("the flow pre-filter sigma must be in [0, 64] pixels, got {s}"),
+            ));
         }
         Ok(())
     }

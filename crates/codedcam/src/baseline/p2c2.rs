@@ -568,10 +568,10 @@ impl<'a> Fista<'a> {
             let residual = self.resid.iter().map(|r| r * r).sum::<f32>().sqrt();
             self.op
                 .adjoint_into(self.resid.view(), self.grad.view_mut())?;
-            if let Some((om, mu)) = omega {
-                if let (Some(v), Some(g)) = (self.y.as_slice(), self.grad.as_slice_mut()) {
-                    om.add_normal(v, mu, g);
-                }
+            if let Some((om, mu)) = omega
+                && let (Some(v), Some(g)) = (self.y.as_slice(), self.grad.as_slice_mut())
+            {
+                om.add_normal(v, mu, g);
             }
             // x_new = clip(prox(y - step grad)); keep the old x in prev
             self.prev.assign(x);

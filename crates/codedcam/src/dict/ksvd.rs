@@ -452,12 +452,11 @@ fn iterate(
                 values,
                 params.replace_candidates,
                 &mut rng,
-            ) {
-                if set_atom_from_signal(atoms, n, j, &xs[unused[pos] as usize * n..][..n]) {
-                    replaced[j] = true;
-                    replaced_unused += 1;
-                    unused.swap_remove(pos);
-                }
+            ) && set_atom_from_signal(atoms, n, j, &xs[unused[pos] as usize * n..][..n])
+            {
+                replaced[j] = true;
+                replaced_unused += 1;
+                unused.swap_remove(pos);
             }
             continue;
         }
@@ -562,13 +561,13 @@ fn iterate(
                     best = Some((pos, e));
                 }
             }
-            if let Some((pos, _)) = best {
-                if set_atom_from_signal(atoms, n, j, &xs[unused[pos] as usize * n..][..n]) {
-                    unused.swap_remove(pos);
-                    cleared[j] = true;
-                    newly.push(j);
-                    replaced_cleanup += 1;
-                }
+            if let Some((pos, _)) = best
+                && set_atom_from_signal(atoms, n, j, &xs[unused[pos] as usize * n..][..n])
+            {
+                unused.swap_remove(pos);
+                cleared[j] = true;
+                newly.push(j);
+                replaced_cleanup += 1;
             }
         }
     }

@@ -118,10 +118,10 @@ impl BumpLengthConfig {
                 format!("read-noise sigma must be finite and >= 0, got {s}"),
             ));
         }
-        if let Some(b) = self.bits {
-            if !(1..=24).contains(&b) {
-                return Err(Error::param("bits", format!("must be in 1..=24, got {b}")));
-            }
+        if let Some(b) = self.bits
+            && !(1..=24).contains(&b)
+        {
+            return Err(Error::param("bits", format!("must be in 1..=24, got {b}")));
         }
         self.omp.params().validate()?;
         Ok(())

@@ -94,14 +94,14 @@ pub fn light_efficiency(
             without.shape(),
         ));
     }
-    if let Some(d) = dark {
-        if d.dim() != with.dim() {
-            return Err(Error::shape(
-                "dark frame vs flat fields",
-                with.shape(),
-                d.shape(),
-            ));
-        }
+    if let Some(d) = dark
+        && d.dim() != with.dim()
+    {
+        return Err(Error::shape(
+            "dark frame vs flat fields",
+            with.shape(),
+            d.shape(),
+        ));
     }
     let n = with.len() as f64;
     let mut means = [0.0f64; 2];

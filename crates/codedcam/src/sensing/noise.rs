@@ -95,13 +95,13 @@ impl NoiseModel {
                 format!("must be a finite value >= 0, got {}", self.read_sigma),
             ));
         }
-        if let Some(n) = self.photons {
-            if !n.is_finite() || n <= 0.0 {
-                return Err(Error::param(
-                    "photons",
-                    format!("must be a finite photo-electron count > 0, got {n}"),
-                ));
-            }
+        if let Some(n) = self.photons
+            && (!n.is_finite() || n <= 0.0)
+        {
+            return Err(Error::param(
+                "photons",
+                format!("must be a finite photo-electron count > 0, got {n}"),
+            ));
         }
         Ok(())
     }

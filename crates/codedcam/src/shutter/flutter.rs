@@ -199,10 +199,10 @@ impl Scorer {
             }
             let mag = (re * re + im * im).sqrt() * norm;
             min = min.min(mag);
-            if let Some(b) = bound {
-                if min < b - 1e-12 {
-                    return None;
-                }
+            if let Some(b) = bound
+                && min < b - 1e-12
+            {
+                return None;
             }
             sum += mag;
             sum2 += mag * mag;

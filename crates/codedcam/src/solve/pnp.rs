@@ -126,13 +126,13 @@ impl PnpParams {
                 ));
             }
         }
-        if let Scheme::Admm { eta } = self.scheme {
-            if !(eta.is_finite() && eta >= 0.0) {
-                return Err(Error::param(
-                    "eta",
-                    format!("the ADMM regulariser must be finite and non-negative, got {eta}"),
-                ));
-            }
+        if let Scheme::Admm { eta } = self.scheme
+            && !(eta.is_finite() && eta >= 0.0)
+        {
+            return Err(Error::param(
+                "eta",
+                format!("the ADMM regulariser must be finite and non-negative, got {eta}"),
+            ));
         }
         Ok(())
     }

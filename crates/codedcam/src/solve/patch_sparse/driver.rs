@@ -112,10 +112,10 @@ impl<'a> Problem<'a> {
                     let np = ys.len() * ncols;
                     let before = done.fetch_add(np, Ordering::Relaxed);
                     let now = before + np;
-                    if let Some(obs) = observer {
-                        if now / self.interval > before / self.interval || now == total {
-                            obs(Progress { done: now, total });
-                        }
+                    if let Some(obs) = observer
+                        && (now / self.interval > before / self.interval || now == total)
+                    {
+                        obs(Progress { done: now, total });
                     }
                     st
                 })
@@ -227,11 +227,11 @@ impl<'a> Problem<'a> {
             let kk = s.sel[p * cap + i] as usize;
             let a = s.alpha[p * cap + i] as f32;
             // The next atom (a few KiB of a dictionary larger than the caches) is brought in meanwhile.
-            if i + 1 < nsel {
-                if let Some(x) = self.atoms.row(s.sel[p * cap + i + 1] as usize).as_slice() {
-                    for v in x.iter().step_by(16) {
-                        prefetch(v);
-                    }
+            if i + 1 < nsel
+                && let Some(x) = self.atoms.row(s.sel[p * cap + i + 1] as usize).as_slice()
+            {
+                for v in x.iter().step_by(16) {
+                    prefetch(v);
                 }
             }
             let atom = self.atoms.row(kk);

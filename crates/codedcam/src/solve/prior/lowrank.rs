@@ -112,21 +112,21 @@ impl LowRankParams {
     /// assert!(p.validate().is_err());
     /// ```
     pub fn validate(&self) -> Result<()> {
-        if let Some(p) = self.patch {
-            if !(2..=16).contains(&p) {
-                return Err(Error::param(
-                    "patch",
-                    format!("the patch side must lie in 2..=16 pixels, got {p}"),
-                ));
-            }
+        if let Some(p) = self.patch
+            && !(2..=16).contains(&p)
+        {
+            return Err(Error::param(
+                "patch",
+                format!("the patch side must lie in 2..=16 pixels, got {p}"),
+            ));
         }
-        if let Some(n) = self.group {
-            if !(2..=1024).contains(&n) {
-                return Err(Error::param(
-                    "group",
-                    format!("patches per group must lie in 2..=1024, got {n}"),
-                ));
-            }
+        if let Some(n) = self.group
+            && !(2..=1024).contains(&n)
+        {
+            return Err(Error::param(
+                "group",
+                format!("patches per group must lie in 2..=1024, got {n}"),
+            ));
         }
         if !(1..=64).contains(&self.step) {
             return Err(Error::param(
