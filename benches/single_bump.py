@@ -6,7 +6,8 @@ For each shutter setting T:L (default 9:2 and 18:3) and each video, a pixel-bump
 `codedcam eval --json` (PSNR over all T frames). The videos are built-in scenes with held-out seeds (the
 built-in dictionaries were trained on seeds 1 to 3; default seeds 201 on) and, with `--real DIR`, the first T
 frames of the `orig.npy` of each folder given (e.g. drop and runner of the video-SCI benchmark, 256 x 256).
-The solvers are `reconstruct --solver` values; `desci:WARM` is desci with `--warm-start WARM`. numpy only cuts
+The solvers are `reconstruct --solver` values; `desci:WARM` is desci with `--warm-start WARM`, and
+`/FLAG=VALUE` suffixes add flags (e.g. `pnp-dict/--stride=2`). numpy only cuts
 the real videos' frames. Prints a Markdown table (PSNR per video, the mean, seconds per coded image).
 
     python3 benches/single_bump.py --cli target/release/codedcam \\
@@ -66,13 +67,16 @@ def main():
                      str(bump), "--patch", "7", "--seed", "3", "-o", sim])
                 row = {"shutter": f"T = {t}, L = {bump}", "video": name, "psnr": {}, "seconds": {}}
                 for solver in solvers:
-                    base, _, warm = solver.partition(":")
+                    spec, *flags = solver.split("/")
+                    base, _, warm = spec.partition(":")
                     out = os.path.join(tmp, "out.npy")
                     cmd = [args.cli, "reconstruct", os.path.join(sim, "coded.npy"), "--mask",
                            os.path.join(sim, "mask.npy"), "--solver", base, "--threads", str(args.threads),
                            "-q", "-o", out]
                     if warm:
                         cmd += ["--warm-start", warm]
+                    for flag in flags:
+                        cmd += flag.split("=", 1)
                     if os.path.exists(out):
                         os.remove(out)
                     t0 = time.perf_counter()

@@ -646,8 +646,26 @@ fn new_solvers_run_from_the_cli_and_refuse_bad_settings_cleanly() {
         "-o",
         p(&desci_omp),
     ]));
+    let pnp_dict = dir.path().join("pnp_dict.npy");
+    ok(&codedcam(&[
+        "reconstruct",
+        p(&coded),
+        "--mask",
+        p(&mask),
+        "--solver",
+        "pnp-dict",
+        "--stride",
+        "2",
+        "--schedule",
+        "6:3,3:3",
+        "-q",
+        "-o",
+        p(&pnp_dict),
+    ]));
     let (g, t3, d) = (psnr(&gap), psnr(&tv3), psnr(&desci));
-    let (o, d_o) = (psnr(&omp), psnr(&desci_omp));
+    let (o, d_o, pd) = (psnr(&omp), psnr(&desci_omp), psnr(&pnp_dict));
+    eprintln!("pnp-dict {pd:.2} dB");
+    assert!(pd > o, "pnp-dict {pd} dB vs OMP {o} dB");
     eprintln!(
         "GAP-TV {g:.2} dB, GAP-TV3 {t3:.2} dB, DeSCI {d:.2} dB, OMP {o:.2} dB, DeSCI from OMP {d_o:.2} dB"
     );
@@ -689,6 +707,15 @@ fn new_solvers_run_from_the_cli_and_refuse_bad_settings_cleanly() {
         ),
         (vec!["--solver", "gap-tv", "--dict", "d.npy"], "--dict"),
         (vec!["--solver", "desci", "--dict", "d.npy"], "--dict"),
+        (vec!["--solver", "pnp-dict", "--stride", "0"], "--stride"),
+        (
+            vec!["--solver", "pnp-dict", "--schedule", "6:0"],
+            "--schedule",
+        ),
+        (
+            vec!["--solver", "pnp-dict", "--iterations", "5"],
+            "--iterations",
+        ),
     ] {
         let mut a = vec![
             "reconstruct",

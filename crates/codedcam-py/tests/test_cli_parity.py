@@ -142,6 +142,8 @@ def captures(scene_file, tmp_path_factory):
      dict(solver="desci", warm_start="omp", schedule=[(25, 2)])),
     ("pixel-bump", ["--solver", "desci", "--warm-start", "omp", "--dict", "DCT", "--sparsity", 4, "--schedule", "12:2"],
      dict(solver="desci", warm_start="omp", dictionary="DCT", sparsity=4, schedule=[(12, 2)])),
+    ("pixel-bump", ["--solver", "pnp-dict", "--dict", "DCT", "--stride", 2, "--schedule", "6:2,3:1"],
+     dict(solver="pnp-dict", dictionary="DCT", stride=2, schedule=[(6, 2), (3, 1)])),
 ])
 def test_reconstruct(captures, kind, args, kw, tmp):
     sim = captures / kind

@@ -10,7 +10,9 @@ use codedcam::shutter::Shutter;
 use codedcam::solve::method::{reconstruct, Solver, SolverInfo, SolverOptions, WarmStart};
 use codedcam::solve::pnp::{self, PnpParams, Scheme, Stage};
 use codedcam::solve::prior::lowrank::wnnm_shrink;
-use codedcam::solve::prior::{Denoiser, LowRankDenoiser, LowRankParams, Tv2Denoiser, Tv3Denoiser};
+use codedcam::solve::prior::{
+    Denoiser, DictDenoiser, LowRankDenoiser, LowRankParams, Tv2Denoiser, Tv3Denoiser,
+};
 use codedcam::solve::TvDenoiser;
 use ndarray::{Array3, ArrayView3, ArrayViewMut3};
 use rand::{Rng, SeedableRng};
@@ -95,6 +97,10 @@ fn every_prior_lowers_the_error_of_a_noisy_video() {
         (Box::new(Tv3Denoiser::new(1.0, 30)), 0.06),
         (
             Box::new(LowRankDenoiser::new(LowRankParams::default()).unwrap()),
+            0.08,
+        ),
+        (
+            Box::new(DictDenoiser::new(codedcam::dict::dct::dct3(8, 4).unwrap(), 1).unwrap()),
             0.08,
         ),
     ];
@@ -265,6 +271,7 @@ fn new_solvers_are_bitwise_identical_for_one_and_two_threads() {
         (Solver::GapTv3, WarmStart::GapTv),
         (Solver::Desci, WarmStart::GapTv),
         (Solver::Desci, WarmStart::Omp),
+        (Solver::PnpDict, WarmStart::GapTv),
     ] {
         let run = |threads| {
             let o = SolverOptions {
@@ -323,7 +330,7 @@ fn desci_and_gap_tv3_beat_gap_tv_where_they_should() {
 }
 
 #[test]
-fn desci_warm_started_from_omp_improves_on_omp_on_a_single_bump_mask() {
+fn desci_and_pnp_dict_from_omp_improve_on_omp_on_a_single_bump_mask() {
     // The paper's shutter (T = 9, L = 2): OMP over a complete 3D DCT, then the low-rank stage from it, which
     // must add more than a decibel; without a dictionary the OMP warm start is refused, naming it.
     let bump = PixelBump {
@@ -358,6 +365,36 @@ fn desci_warm_started_from_omp_improves_on_omp_on_a_single_bump_mask() {
         "desci from OMP {p_lr:.2} dB vs OMP {p_omp:.2} dB"
     );
     let e = reconstruct(Solver::Desci, &mask, y.view(), None, &o, None, None).unwrap_err();
+    assert!(
+        matches!(&e, codedcam::Error::Param { name, .. } if name == "dict"),
+        "{e}"
+    );
+    // pnp-dict: the dictionary prior from the same OMP start must improve on it too, and needs the
+    // dictionary as well.
+    let o = SolverOptions {
+        schedule: Some(vec![(6.0, 4), (3.0, 4)]),
+        ..Default::default()
+    };
+    let (pd, info) = reconstruct(
+        Solver::PnpDict,
+        &mask,
+        y.view(),
+        Some(&dict),
+        &o,
+        None,
+        None,
+    )
+    .unwrap();
+    assert!(
+        matches!(info, SolverInfo::PnpDict(ref w, ref i) if w.patches == 44 * 44 && i.iterations == 8)
+    );
+    let p_pd = psnr(truth.view(), pd.view()).unwrap().mean;
+    eprintln!("OMP {p_omp:.2} dB, desci from OMP {p_lr:.2} dB, pnp-dict {p_pd:.2} dB");
+    assert!(
+        p_pd > p_omp + 0.3,
+        "pnp-dict {p_pd:.2} dB vs OMP {p_omp:.2} dB"
+    );
+    let e = reconstruct(Solver::PnpDict, &mask, y.view(), None, &o, None, None).unwrap_err();
     assert!(
         matches!(&e, codedcam::Error::Param { name, .. } if name == "dict"),
         "{e}"

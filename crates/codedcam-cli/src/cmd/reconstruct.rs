@@ -29,6 +29,10 @@ pub enum SolverArg {
     /// time, weighted nuclear-norm shrinkage), warm-started from GAP-TV; the best quality on CACTI masks, no
     /// dictionary (see --preset, --schedule)
     Desci,
+    /// GAP with the learned-dictionary patch prior (K-SVD denoising of every space-time patch by Batch-OMP
+    /// over --dict or the built-in dictionary, patches every --stride pixels), warm-started from the paper's
+    /// OMP over the same dictionary (see --schedule)
+    PnpDict,
 }
 
 impl From<SolverArg> for Solver {
@@ -41,6 +45,7 @@ impl From<SolverArg> for Solver {
             SolverArg::P2c2 => Solver::P2c2,
             SolverArg::GapTv3 => Solver::GapTv3,
             SolverArg::Desci => Solver::Desci,
+            SolverArg::PnpDict => Solver::PnpDict,
         }
     }
 }
@@ -358,7 +363,12 @@ fn stage_outputs(a: &ReconstructArgs) -> Result<Staged> {
 fn reject_ignored_flags(a: &ReconstructArgs, solver: Solver) -> Result<()> {
     let ignores = matches!(
         solver,
-        Solver::Omp | Solver::ThinOut | Solver::FlexibleVoxels | Solver::P2c2 | Solver::Desci
+        Solver::Omp
+            | Solver::ThinOut
+            | Solver::FlexibleVoxels
+            | Solver::P2c2
+            | Solver::Desci
+            | Solver::PnpDict
     );
     if !ignores {
         return Ok(());
@@ -453,7 +463,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
     estimate_memory(&a, (held, h, w), dict.as_ref(), threads, 0)?;
     if matches!(
         solver,
-        Solver::GapTv | Solver::P2c2 | Solver::GapTv3 | Solver::Desci
+        Solver::GapTv | Solver::P2c2 | Solver::GapTv3 | Solver::Desci | Solver::PnpDict
     ) {
         warn_never_open(&mask.operator().context("--mask")?);
     }
@@ -500,8 +510,8 @@ fn setup(
     if a.bayer.is_some() {
         joint_params(a)?;
     }
-    if schedule.is_some() && solver != Solver::Desci {
-        bail!("--schedule applies to --solver desci only (got --solver {solver})");
+    if schedule.is_some() && !matches!(solver, Solver::Desci | Solver::PnpDict) {
+        bail!("--schedule applies to --solver desci and pnp-dict only (got --solver {solver})");
     }
     if a.temporal_weight.is_some() && solver != Solver::GapTv3 {
         bail!("--temporal-weight applies to --solver gap-tv3 only (got --solver {solver})");
@@ -522,6 +532,7 @@ fn setup(
         Solver::Omp => "--sparsity / --tolerance / --stride",
         Solver::GapTv3 => "--iterations / --tv-weight / --temporal-weight",
         Solver::Desci => "--preset / --schedule",
+        Solver::PnpDict => "--sparsity / --tolerance / --stride / --schedule",
         _ => "--iterations / --tv-weight",
     })?;
     Ok(Setup {
@@ -548,7 +559,7 @@ fn run_one(
     let bar = progress_bar(a.quiet, 0, solver_label(solver));
     let observer = |p: SolverProgress| {
         bar.set_length(p.total as u64);
-        if matches!(solver, Solver::P2c2 | Solver::Desci) {
+        if matches!(solver, Solver::P2c2 | Solver::Desci | Solver::PnpDict) {
             bar.set_message(p.stage.to_string());
         }
         bar.set_position(p.done as u64);
@@ -666,6 +677,13 @@ fn report(info: SolverInfo, quiet: bool) {
             info.iterations,
             (warm.elapsed + info.elapsed).as_secs_f64()
         ),
+        SolverInfo::PnpDict(warm, info) if !quiet => eprintln!(
+            "PnP-dict: OMP warm start ({} patches, {:.1} s), dictionary prior {} iterations, {:.1} s in all",
+            warm.patches,
+            warm.elapsed.as_secs_f64(),
+            info.iterations,
+            (warm.elapsed + info.elapsed).as_secs_f64()
+        ),
         _ => {}
     }
 }
@@ -703,7 +721,7 @@ fn run_record(
         .param("mask", a.mask.display())
         .param("T x H x W", format!("{t} x {h} x {w}"))
         .param("solver", solver);
-    if solver == Solver::Omp {
+    if solver.needs_dictionary() || a.warm_start == WarmStart::Omp {
         rec.param(
             "dictionary",
             shown(a.dict.as_ref().map(|d| d.display().to_string())),
@@ -722,7 +740,11 @@ fn run_record(
     }
     if solver == Solver::Desci {
         rec.param("preset", format!("{:?}", a.preset).to_lowercase())
+            .param("warm start", a.warm_start.name())
             .param("schedule", shown(a.schedule.clone()));
+    }
+    if solver == Solver::PnpDict {
+        rec.param("schedule", shown(a.schedule.clone()));
     }
     rec.param("threads", shown(threads.map(|v| v.to_string())))
         .param("clip to [0, 1]", !a.no_clip)
@@ -831,6 +853,7 @@ pub(super) fn solver_label(s: Solver) -> &'static str {
         Solver::P2c2 => "P2C2",
         Solver::GapTv3 => "GAP-TV3",
         Solver::Desci => "DeSCI",
+        Solver::PnpDict => "PnP-dict",
     }
 }
 

@@ -192,7 +192,7 @@ def solvers() -> List[str]:
     """The reconstruction methods.
 
     >>> codedcam.solvers()
-    ['omp', 'gap-tv', 'thin-out', 'flexible-voxels', 'p2c2', 'gap-tv3', 'desci']
+    ['omp', 'gap-tv', 'thin-out', 'flexible-voxels', 'p2c2', 'gap-tv3', 'desci', 'pnp-dict']
     """
     return _n.solvers()
 
@@ -222,7 +222,9 @@ def reconstruct(coded: np.ndarray, mask: np.ndarray, dictionary: Optional[np.nda
     (grid mask), ``"p2c2"``, ``"gap-tv3"`` (GAP with spatio-temporal TV; ``temporal_weight``, default 1) or
     ``"desci"`` (GAP with the nonlocal low-rank prior; ``preset`` ``"fast"`` or ``"paper"``, or a
     ``schedule`` of ``(grey levels, iterations)`` stages; ``warm_start`` ``"gap-tv"`` (DeSCI's own),
-    ``"gap-tv3"`` or ``"omp"``, over ``dictionary`` or the built-in one: the best on single-bump pixel masks). OMP: at most ``sparsity`` atoms per patch, stop at a residual of
+    ``"gap-tv3"`` or ``"omp"``, over ``dictionary`` or the built-in one: the best on single-bump pixel masks)
+    or ``"pnp-dict"`` (GAP with the learned-dictionary patch prior over ``dictionary`` or the built-in one,
+    patches every ``stride`` pixels, warm-started from OMP; ``schedule`` as for desci). OMP: at most ``sparsity`` atoms per patch, stop at a residual of
     ``tolerance`` times the coded patch's norm, patches every ``stride`` pixels. GAP-TV: ``iterations``, TV
     weight from ``tv_weight`` (0.4) to ``tv_weight_final`` (0.2; a lone ``tv_weight`` fixes both).
     ``threads``: worker threads (default all cores; the result is the same). ``clip``: clip to ``[0, 1]``.

@@ -191,7 +191,7 @@ def reconstruct(coded: Any, mask: np.ndarray, dictionary: Optional[np.ndarray] =
         except ValueError as e:
             raise ValueError(f"{e}; chunk the coded images along axis 0 only, e.g. "
                              f"coded.rechunk({{1: -1, 2: -1}})") from None
-    if solver == "omp" or (solver == "desci" and warm_start == "omp"):
+    if solver in ("omp", "pnp-dict") or (solver == "desci" and warm_start == "omp"):
         dictionary = codedcam.builtin_dictionary(t) if dictionary is None else dictionary
         dictionary = codedcam.merge_dictionaries([dictionary])  # checks shape, dtype, unit norms
         if dictionary.shape[1] != t:

@@ -19,7 +19,7 @@
 use super::gap_tv::{self, GapTvInfo, GapTvParams};
 use super::patch_sparse::{self, OmpSettings, PatchSparseInfo, PatchSparseParams, Tile};
 use super::pnp::{self, PnpInfo, PnpParams, Stage};
-use super::prior::{LowRankDenoiser, LowRankParams, Tv3Denoiser};
+use super::prior::{DictDenoiser, LowRankDenoiser, LowRankParams, Tv3Denoiser};
 use crate::baseline::flexible_voxels::{self as fv, FlexibleVoxelsInfo, FlexibleVoxelsParams};
 use crate::baseline::p2c2::{self, P2c2Info, P2c2Params};
 use crate::baseline::thin_out::{self, ThinOutInfo, ThinOutParams};
@@ -57,6 +57,10 @@ pub enum Solver {
     /// GAP-TV, on codedcam's fast schedule ([`Preset::Fast`]) or DeSCI's own ([`Preset::Paper`]). No
     /// dictionary; any mask.
     Desci,
+    /// GAP with the learned-dictionary patch prior ([`DictDenoiser`]: K-SVD denoising of every space-time
+    /// patch by Batch-OMP over the dictionary), warm-started from the paper's OMP over the same dictionary;
+    /// the schedule of [`PNP_DICT_SCHEDULE`] or a `schedule` of one's own.
+    PnpDict,
 }
 
 /// The warm start of desci.
@@ -157,7 +161,7 @@ impl std::str::FromStr for Preset {
 
 impl Solver {
     /// Every method, in the command line's order.
-    pub const ALL: [Solver; 7] = [
+    pub const ALL: [Solver; 8] = [
         Solver::Omp,
         Solver::GapTv,
         Solver::ThinOut,
@@ -165,6 +169,7 @@ impl Solver {
         Solver::P2c2,
         Solver::GapTv3,
         Solver::Desci,
+        Solver::PnpDict,
     ];
 
     /// The kebab-case name used on the command line and in Python.
@@ -181,6 +186,7 @@ impl Solver {
             Solver::P2c2 => "p2c2",
             Solver::GapTv3 => "gap-tv3",
             Solver::Desci => "desci",
+            Solver::PnpDict => "pnp-dict",
         }
     }
 
@@ -201,10 +207,10 @@ impl Solver {
     /// [`SolverOptions::needs_dictionary`]).
     ///
     /// ```
-    /// assert!(codedcam::solve::method::Solver::Omp.needs_dictionary());
+    /// assert!(codedcam::solve::method::Solver::PnpDict.needs_dictionary());
     /// ```
     pub fn needs_dictionary(self) -> bool {
-        self == Solver::Omp
+        matches!(self, Solver::Omp | Solver::PnpDict)
     }
 }
 
@@ -398,6 +404,27 @@ impl SolverOptions {
         (warm, pnp, prior)
     }
 
+    /// pnp-dict's schedule: [`PNP_DICT_SCHEDULE`] or `schedule`, in the video's units.
+    ///
+    /// ```
+    /// let p = codedcam::solve::method::SolverOptions::default().pnp_dict();
+    /// assert_eq!(p.iterations(), 15);
+    /// ```
+    pub fn pnp_dict(&self) -> PnpParams {
+        let sched = self.schedule.clone().unwrap_or(PNP_DICT_SCHEDULE.to_vec());
+        PnpParams {
+            stages: sched
+                .iter()
+                .map(|&(grey, iterations)| Stage {
+                    sigma: grey / 255.0,
+                    iterations,
+                })
+                .collect(),
+            clip: self.clip,
+            ..PnpParams::default()
+        }
+    }
+
     /// Checks the settings of `solver` before any work.
     ///
     /// ```
@@ -425,10 +452,19 @@ impl SolverOptions {
                 }
                 self.gap_tv3().0.validate()
             }
-            Solver::Desci => {
-                let (warm, pnp, prior) = self.desci();
-                warm.validate()?;
-                prior.validate()?;
+            Solver::Desci | Solver::PnpDict => {
+                let pnp = if solver == Solver::Desci {
+                    let (warm, pnp, prior) = self.desci();
+                    warm.validate()?;
+                    prior.validate()?;
+                    if self.warm_start == WarmStart::Omp {
+                        self.patch_sparse().validate()?;
+                    }
+                    pnp
+                } else {
+                    self.patch_sparse().validate()?;
+                    self.pnp_dict()
+                };
                 for &(grey, n) in self.schedule.iter().flatten() {
                     if !(grey.is_finite() && grey > 0.0 && grey <= 255.0) || n == 0 || n > 10_000 {
                         return Err(Error::param(
@@ -500,11 +536,18 @@ pub enum SolverInfo {
     GapTv3(PnpInfo),
     /// desci: the warm start and the low-rank stage.
     Desci(WarmStartInfo, PnpInfo),
+    /// pnp-dict: the OMP warm start and the dictionary-prior stage.
+    PnpDict(PatchSparseInfo, PnpInfo),
 }
 
 /// desci's fast schedule: (noise level in 8-bit grey levels, iterations), after a GAP-TV warm start; chosen
 /// on synthetic scenes through a CACTI shifting mask (see the README), never on the benchmark scenes.
 pub const DESCI_FAST_SCHEDULE: [(f32, usize); 4] = [(25.0, 10), (12.0, 10), (6.0, 10), (3.0, 10)];
+
+/// pnp-dict's schedule: (noise level in 8-bit grey levels, iterations) after the OMP warm start, which is
+/// already close, so it starts low; chosen on built-in synthetic scenes (seeds below 100) through pixel-bump
+/// masks, never on the benchmark scenes.
+pub const PNP_DICT_SCHEDULE: [(f32, usize); 3] = [(6.0, 5), (3.0, 5), (1.5, 5)];
 
 /// Observer of [`SolverProgress`]; called from worker threads.
 pub type SolverObserver<'a> = &'a (dyn Fn(SolverProgress) + Sync);
@@ -701,6 +744,54 @@ pub fn reconstruct(
             };
             let (v, warm_info, info) = with_threads(options.threads, run)?;
             (v, SolverInfo::Desci(warm_info, info))
+        }
+        Solver::PnpDict => {
+            let dict = dict.ok_or_else(|| {
+                Error::param("dict", "pnp-dict needs a dictionary of T x M x M atoms")
+            })?;
+            let op = mask.operator()?;
+            let params = options.pnp_dict();
+            let omp = PatchSparseParams {
+                threads: None,
+                ..options.patch_sparse()
+            };
+            let mut prior = DictDenoiser::new(dict.clone(), omp.stride)?;
+            let run = || -> Result<(Video, PatchSparseInfo, PnpInfo)> {
+                let rest = params.iterations();
+                let warm_obs = |p: patch_sparse::Progress| {
+                    if let Some(o) = observer {
+                        o(SolverProgress {
+                            done: p.done,
+                            total: p.total + rest,
+                            stage: "OMP warm start",
+                        });
+                    }
+                };
+                let (start, warm) =
+                    patch_sparse::reconstruct(op.mask(), coded, dict, &omp, Some(&warm_obs))?;
+                let done = warm.patches;
+                let obs = |r: &pnp::PnpReport| {
+                    if let Some(o) = observer {
+                        o(SolverProgress {
+                            done: done + r.iteration,
+                            total: done + rest,
+                            stage: "dictionary prior",
+                        });
+                    }
+                    std::ops::ControlFlow::Continue(())
+                };
+                let (v, info) = pnp::reconstruct(
+                    &op,
+                    coded,
+                    &mut prior,
+                    &params,
+                    Some(start.view()),
+                    Some(&obs),
+                )?;
+                Ok((v, warm, info))
+            };
+            let (v, warm, info) = with_threads(options.threads, run)?;
+            (v, SolverInfo::PnpDict(warm, info))
         }
     };
     let mut video = video;

@@ -7,17 +7,21 @@
 //!
 //! * [`tv`]: 2D total variation per sub-frame (Chambolle or the MATLAB clipping algorithm) and spatio-temporal
 //!   TV (Chambolle's projection in 3D, with a temporal weight);
+//! * [`dict`]: the learned-dictionary patch prior, K-SVD denoising of every space-time patch over a fixed
+//!   dictionary by Batch-OMP (Elad and Aharon 2006);
 //! * [`lowrank`]: the nonlocal low-rank prior of DeSCI (Liu et al., TPAMI 2019): block matching over space
 //!   and time, then weighted nuclear-norm shrinkage (Gu et al., CVPR 2014) of every group of similar patches.
 //!
 //! Every denoiser is deterministic: the same input gives bitwise the same output for any number of threads.
 
+pub mod dict;
 pub mod lowrank;
 pub mod tv;
 
 use crate::{Error, Result};
 use ndarray::{ArrayView3, ArrayViewMut3};
 
+pub use dict::DictDenoiser;
 pub use lowrank::{LowRankDenoiser, LowRankParams};
 pub use tv::{Tv2Denoiser, Tv3Denoiser};
 
