@@ -386,7 +386,7 @@ fn desci_and_pnp_dict_from_omp_improve_on_omp_on_a_single_bump_mask() {
     )
     .unwrap();
     assert!(
-        matches!(info, SolverInfo::PnpDict(ref w, ref i) if w.patches == 44 * 44 && i.iterations == 8)
+        matches!(info, SolverInfo::PnpDict(ref w, ref i) if w.units == 44 * 44 && i.iterations == 8)
     );
     let p_pd = psnr(truth.view(), pd.view()).unwrap().mean;
     eprintln!("OMP {p_omp:.2} dB, desci from OMP {p_lr:.2} dB, pnp-dict {p_pd:.2} dB");

@@ -679,7 +679,7 @@ fn report(info: SolverInfo, quiet: bool) {
         ),
         SolverInfo::PnpDict(warm, info) if !quiet => eprintln!(
             "PnP-dict: OMP warm start ({} patches, {:.1} s), dictionary prior {} iterations, {:.1} s in all",
-            warm.patches,
+            warm.units,
             warm.elapsed.as_secs_f64(),
             info.iterations,
             (warm.elapsed + info.elapsed).as_secs_f64()

@@ -19,7 +19,7 @@
 use super::gap_tv::{self, GapTvInfo, GapTvParams};
 use super::patch_sparse::{self, OmpSettings, PatchSparseInfo, PatchSparseParams, Tile};
 use super::pnp::{self, PnpInfo, PnpParams, Stage};
-use super::prior::{DictDenoiser, LowRankDenoiser, LowRankParams, Tv3Denoiser};
+use super::prior::{Denoiser, DictDenoiser, LowRankDenoiser, LowRankParams, Tv3Denoiser};
 use crate::baseline::flexible_voxels::{self as fv, FlexibleVoxelsInfo, FlexibleVoxelsParams};
 use crate::baseline::p2c2::{self, P2c2Info, P2c2Params};
 use crate::baseline::thin_out::{self, ThinOutInfo, ThinOutParams};
@@ -537,7 +537,7 @@ pub enum SolverInfo {
     /// desci: the warm start and the low-rank stage.
     Desci(WarmStartInfo, PnpInfo),
     /// pnp-dict: the OMP warm start and the dictionary-prior stage.
-    PnpDict(PatchSparseInfo, PnpInfo),
+    PnpDict(WarmStartInfo, PnpInfo),
 }
 
 /// desci's fast schedule: (noise level in 8-bit grey levels, iterations), after a GAP-TV warm start; chosen
@@ -697,37 +697,47 @@ pub fn reconstruct(
             let (v, info) = with_threads(options.threads, run)?;
             (v, SolverInfo::GapTv3(info))
         }
-        Solver::Desci => {
+        Solver::Desci | Solver::PnpDict => {
             let op = mask.operator()?;
-            let (warm, params, prior_params) = options.desci();
-            let omp_dict = match options.warm_start {
+            let (warm, params, warm_start, stage) = if solver == Solver::Desci {
+                let (warm, params, _) = options.desci();
+                (warm, params, options.warm_start, "DeSCI low-rank")
+            } else {
+                let (warm, _, _) = options.desci();
+                (warm, options.pnp_dict(), WarmStart::Omp, "dictionary prior")
+            };
+            let warm_dict = match warm_start {
                 WarmStart::Omp => Some(dict.ok_or_else(|| {
                     Error::param(
                         "dict",
-                        "desci --warm-start omp needs a dictionary of T x M x M atoms",
+                        format!(
+                            "{solver} with the OMP warm start needs a dictionary of T x M x M atoms"
+                        ),
                     )
                 })?),
                 _ => None,
             };
-            let mut prior = LowRankDenoiser::new(prior_params)?;
+            let mut prior: Box<dyn Denoiser> = match warm_dict {
+                Some(d) if solver == Solver::PnpDict => {
+                    Box::new(DictDenoiser::new(d.clone(), options.omp.stride)?)
+                }
+                _ => Box::new(LowRankDenoiser::new(options.desci().2)?),
+            };
+            let options = SolverOptions {
+                warm_start,
+                ..options.clone()
+            };
             let run = || -> Result<(Video, WarmStartInfo, PnpInfo)> {
-                let (start, warm_info) = desci_warm_start(
-                    &op,
-                    coded,
-                    &warm,
-                    omp_dict,
-                    options,
-                    params.iterations(),
-                    observer,
-                )?;
+                let rest = params.iterations();
+                let (start, warm_info) =
+                    warm_start_video(&op, coded, &warm, warm_dict, &options, rest, observer)?;
                 let done = warm_info.units;
-                let total = done + params.iterations();
                 let obs = |r: &pnp::PnpReport| {
                     if let Some(o) = observer {
                         o(SolverProgress {
                             done: done + r.iteration,
-                            total,
-                            stage: "DeSCI low-rank",
+                            total: done + rest,
+                            stage,
                         });
                     }
                     std::ops::ControlFlow::Continue(())
@@ -735,7 +745,7 @@ pub fn reconstruct(
                 let (v, info) = pnp::reconstruct(
                     &op,
                     coded,
-                    &mut prior,
+                    prior.as_mut(),
                     &params,
                     Some(start.view()),
                     Some(&obs),
@@ -743,55 +753,11 @@ pub fn reconstruct(
                 Ok((v, warm_info, info))
             };
             let (v, warm_info, info) = with_threads(options.threads, run)?;
-            (v, SolverInfo::Desci(warm_info, info))
-        }
-        Solver::PnpDict => {
-            let dict = dict.ok_or_else(|| {
-                Error::param("dict", "pnp-dict needs a dictionary of T x M x M atoms")
-            })?;
-            let op = mask.operator()?;
-            let params = options.pnp_dict();
-            let omp = PatchSparseParams {
-                threads: None,
-                ..options.patch_sparse()
-            };
-            let mut prior = DictDenoiser::new(dict.clone(), omp.stride)?;
-            let run = || -> Result<(Video, PatchSparseInfo, PnpInfo)> {
-                let rest = params.iterations();
-                let warm_obs = |p: patch_sparse::Progress| {
-                    if let Some(o) = observer {
-                        o(SolverProgress {
-                            done: p.done,
-                            total: p.total + rest,
-                            stage: "OMP warm start",
-                        });
-                    }
-                };
-                let (start, warm) =
-                    patch_sparse::reconstruct(op.mask(), coded, dict, &omp, Some(&warm_obs))?;
-                let done = warm.patches;
-                let obs = |r: &pnp::PnpReport| {
-                    if let Some(o) = observer {
-                        o(SolverProgress {
-                            done: done + r.iteration,
-                            total: done + rest,
-                            stage: "dictionary prior",
-                        });
-                    }
-                    std::ops::ControlFlow::Continue(())
-                };
-                let (v, info) = pnp::reconstruct(
-                    &op,
-                    coded,
-                    &mut prior,
-                    &params,
-                    Some(start.view()),
-                    Some(&obs),
-                )?;
-                Ok((v, warm, info))
-            };
-            let (v, warm, info) = with_threads(options.threads, run)?;
-            (v, SolverInfo::PnpDict(warm, info))
+            if solver == Solver::Desci {
+                (v, SolverInfo::Desci(warm_info, info))
+            } else {
+                (v, SolverInfo::PnpDict(warm_info, info))
+            }
         }
     };
     let mut video = video;
@@ -801,10 +767,10 @@ pub fn reconstruct(
     Ok((video, info))
 }
 
-/// desci's warm start (run inside the command's pool): GAP-TV, gap-tv3 or OMP over `dict`. Its progress is
+/// The warm start of desci and pnp-dict (run inside the command's pool): GAP-TV, gap-tv3 or OMP over `dict`. Its progress is
 /// reported in its own units (iterations, or patches for OMP), out of those units plus the `rest` iterations of
 /// the low-rank stage that follows.
-fn desci_warm_start(
+fn warm_start_video(
     op: &crate::sensing::CodedExposure,
     coded: ArrayView2<'_, f32>,
     warm: &GapTvParams,
