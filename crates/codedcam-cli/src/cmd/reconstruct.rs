@@ -119,8 +119,8 @@ pub struct ReconstructArgs {
     /// Variable name of the mask inside a .mat file
     #[arg(long, value_name = "NAME")]
     mask_var: Option<String>,
-    /// Dictionary (.npy (K, T, M, M)) for OMP and desci's OMP warm start [default: the built-in dictionary
-    /// for the mask's T]
+    /// Dictionary (.npy (K, T, M, M)) for OMP, pnp-dict and desci's OMP warm start [default: the built-in
+    /// dictionary for the mask's T]
     #[arg(long, value_name = "D")]
     dict: Option<PathBuf>,
     /// Reconstruction method
@@ -494,8 +494,8 @@ fn setup(
     .needs_dictionary(solver);
     if a.dict.is_some() && !uses_dict {
         bail!(
-            "--dict applies to --solver omp and to desci with --warm-start omp; --solver {solver} does not use \
-             a dictionary"
+            "--dict applies to --solver omp and pnp-dict, and to desci with --warm-start omp; --solver {solver} \
+             does not use a dictionary"
         );
     }
     if a.warm_start != WarmStart::GapTv && solver != Solver::Desci {

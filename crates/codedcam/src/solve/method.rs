@@ -285,7 +285,7 @@ impl Default for SolverOptions {
 }
 
 impl SolverOptions {
-    /// Whether `solver` with these options needs a dictionary: OMP, and desci warm-started from OMP.
+    /// Whether `solver` with these options needs a dictionary: OMP, pnp-dict, and desci warm-started from OMP.
     ///
     /// ```
     /// use codedcam::solve::method::{Solver, SolverOptions, WarmStart};
