@@ -26,8 +26,8 @@ pub enum SolverArg {
     /// masks; no dictionary
     GapTv3,
     /// DeSCI-class (Liu et al. 2019): GAP with the nonlocal low-rank prior (block matching over space and
-    /// time, weighted nuclear-norm shrinkage), warm-started from GAP-TV; the best quality on CACTI masks, no
-    /// dictionary (see --preset, --schedule)
+    /// time, weighted nuclear-norm shrinkage), warm-started from GAP-TV (or --warm-start gap-tv3 | omp, the
+    /// best on single-bump pixel masks); the best quality on CACTI masks (see --preset, --schedule)
     Desci,
     /// GAP with the learned-dictionary patch prior (K-SVD denoising of every space-time patch by Batch-OMP
     /// over --dict or the built-in dictionary, patches every --stride pixels), warm-started from the paper's
