@@ -537,6 +537,12 @@ fn run_reconstruct(
     if tile.is_some() {
         method::check_tiling(solver).lib()?;
     }
+    if dictionary.is_some() && !opts.needs_dictionary(solver) {
+        return Err(PyValueError::new_err(format!(
+            "dictionary: solver '{solver}' does not use a dictionary (it applies to omp and pnp-dict, and to desci \
+             with warm_start='omp')"
+        )));
+    }
     let d = if opts.needs_dictionary(solver) {
         Some(dict_or_builtin(dictionary, t)?)
     } else {

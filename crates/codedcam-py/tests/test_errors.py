@@ -109,11 +109,20 @@ def test_other_array_arguments_are_refused(case):
     (dict(solver="flexible-voxels"), ["--solver", "flexible-voxels"]),
 ])
 def test_reconstruct_parameter_errors_match_the_cli(case, files, kw, flags):
+    uses_dict = kw.get("solver", "omp") == "omp"  # a dictionary given to a solver that ignores it is refused
     with pytest.raises(ValueError) as e:
-        codedcam.reconstruct(case["coded"], case["mask"], case["dict"], **kw)
-    err = cli_error("reconstruct", files / "coded.npy", "--mask", files / "mask.npy", "--dict", files / "dict.npy",
-                    *flags, "-q", "-o", files / "out.npy")
+        codedcam.reconstruct(case["coded"], case["mask"], case["dict"] if uses_dict else None, **kw)
+    err = cli_error("reconstruct", files / "coded.npy", "--mask", files / "mask.npy",
+                    *(["--dict", files / "dict.npy"] if uses_dict else []), *flags, "-q", "-o", files / "out.npy")
     assert str(e.value) in err, f"python: {e.value}\ncli: {err}"
+
+
+def test_a_dictionary_for_a_solver_that_ignores_it_is_refused(case, files):
+    with pytest.raises(ValueError, match="dictionary: solver 'gap-tv' does not use a dictionary"):
+        codedcam.reconstruct(case["coded"], case["mask"], case["dict"], solver="gap-tv")
+    err = cli_error("reconstruct", files / "coded.npy", "--mask", files / "mask.npy", "--dict", files / "dict.npy",
+                    "--solver", "gap-tv", "-q", "-o", files / "out.npy")
+    assert "--dict applies to --solver omp and pnp-dict" in err, err
 
 
 def test_shape_mismatch_and_unknown_names(case):
