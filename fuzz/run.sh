@@ -8,6 +8,9 @@
 #
 #   fuzz/run.sh [SECONDS] [TARGET...]
 #
+# FUZZ_FORK=N runs each target in N libFuzzer worker processes (-fork=N) sharing one corpus, for long runs on
+# several cores (the CPU seconds then count every worker).
+#
 # Each target's libFuzzer log is kept in artifacts/TARGET/run.log, and its summary line gives the executions,
 # the coverage, the wall seconds and the CPU seconds the target had (on a shared machine the two differ).
 #
@@ -38,13 +41,18 @@ run_one() {
   local start=$SECONDS status=0
   local timer=()
   [ -x /usr/bin/time ] && timer=(/usr/bin/time -o "$work/$t.cpu" -f '%U %S')
-  "${timer[@]}" "$bin/$t" "$work/corpus/$t" -max_total_time="$secs" \
+  local fork=()
+  [ "${FUZZ_FORK:-1}" -gt 1 ] && fork=(-fork="$FUZZ_FORK" -ignore_crashes=0)
+  "${timer[@]}" "$bin/$t" "$work/corpus/$t" -max_total_time="$secs" "${fork[@]}" \
     -rss_limit_mb=2048 -timeout=30 -artifact_prefix="artifacts/$t/" >"$work/$t.log" 2>&1 || status=$?
   cp "$work/$t.log" "artifacts/$t/run.log"
   local cpu
   cpu="$(awk '/^[0-9.]+ [0-9.]+$/ { printf "%.0f", $1 + $2 }' "$work/$t.cpu" 2>/dev/null || true)"
   if [ "$status" -eq 0 ]; then
-    echo "fuzz $t: $(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/')," \
+    local summary
+    summary="$(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/')"
+    [ -n "$summary" ] || summary="$(grep -E '^#[0-9]+:? ' "$work/$t.log" | tail -1)"
+    echo "fuzz $t: $summary," \
       "$((SECONDS - start)) s wall, ${cpu:-?} s CPU"
   else
     echo "fuzz $t: FAILED"; grep -E 'panicked|ERROR|SUMMARY|Test unit written' "$work/$t.log" | head -8
