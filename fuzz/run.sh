@@ -50,8 +50,8 @@ run_one() {
   cpu="$(awk '/^[0-9.]+ [0-9.]+$/ { printf "%.0f", $1 + $2 }' "$work/$t.cpu" 2>/dev/null || true)"
   if [ "$status" -eq 0 ]; then
     local summary
-    summary="$(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/')"
-    [ -n "$summary" ] || summary="$(grep -E '^#[0-9]+:? ' "$work/$t.log" | tail -1)"
+    summary="$(grep -E '^#[0-9]+.*DONE' "$work/$t.log" | tail -1 | sed 's/ *lim:.*exec\/s/ exec\/s/' || true)"
+    [ -n "$summary" ] || summary="$(grep -E '^#[0-9]+:? ' "$work/$t.log" | tail -1 || true)"
     echo "fuzz $t: $summary," \
       "$((SECONDS - start)) s wall, ${cpu:-?} s CPU"
   else
