@@ -389,31 +389,16 @@ impl SolverOptions {
             ),
         };
         warm.threads = self.threads;
-        let sched = self.schedule.clone().unwrap_or(sched);
-        let pnp = PnpParams {
-            stages: sched
-                .iter()
-                .map(|&(grey, iterations)| Stage {
-                    sigma: grey / 255.0,
-                    iterations,
-                })
-                .collect(),
-            clip: self.clip,
-            ..PnpParams::default()
-        };
-        (warm, pnp, prior)
+        (warm, self.grey_schedule(&sched), prior)
     }
 
-    /// pnp-dict's schedule: [`PNP_DICT_SCHEDULE`] or `schedule`, in the video's units.
-    ///
-    /// ```
-    /// let p = codedcam::solve::method::SolverOptions::default().pnp_dict();
-    /// assert_eq!(p.iterations(), 15);
-    /// ```
-    pub fn pnp_dict(&self) -> PnpParams {
-        let sched = self.schedule.clone().unwrap_or(PNP_DICT_SCHEDULE.to_vec());
+    /// The PnP parameters of a schedule in 8-bit grey levels (`schedule` when given, else `default`).
+    fn grey_schedule(&self, default: &[(f32, usize)]) -> PnpParams {
         PnpParams {
-            stages: sched
+            stages: self
+                .schedule
+                .as_deref()
+                .unwrap_or(default)
                 .iter()
                 .map(|&(grey, iterations)| Stage {
                     sigma: grey / 255.0,
@@ -423,6 +408,16 @@ impl SolverOptions {
             clip: self.clip,
             ..PnpParams::default()
         }
+    }
+
+    /// pnp-dict's schedule: [`PNP_DICT_SCHEDULE`] or `schedule`, in the video's units.
+    ///
+    /// ```
+    /// let p = codedcam::solve::method::SolverOptions::default().pnp_dict();
+    /// assert_eq!(p.iterations(), 15);
+    /// ```
+    pub fn pnp_dict(&self) -> PnpParams {
+        self.grey_schedule(&PNP_DICT_SCHEDULE)
     }
 
     /// Checks the settings of `solver` before any work.
