@@ -579,89 +579,55 @@ fn new_solvers_run_from_the_cli_and_refuse_bad_settings_cleanly() {
             .as_f64()
             .unwrap()
     };
-    let gap = dir.path().join("gap.npy");
-    ok(&codedcam(&[
-        "reconstruct",
-        p(&coded),
-        "--mask",
-        p(&mask),
-        "--solver",
-        "gap-tv",
-        "-q",
-        "-o",
-        p(&gap),
-    ]));
-    let tv3 = dir.path().join("tv3.npy");
-    ok(&codedcam(&[
-        "reconstruct",
-        p(&coded),
-        "--mask",
-        p(&mask),
-        "--solver",
-        "gap-tv3",
-        "--temporal-weight",
-        "1",
-        "-q",
-        "-o",
-        p(&tv3),
-    ]));
-    let desci = dir.path().join("desci.npy");
-    ok(&codedcam(&[
-        "reconstruct",
-        p(&coded),
-        "--mask",
-        p(&mask),
-        "--solver",
-        "desci",
-        "--schedule",
-        "25:4,12:4",
-        "-q",
-        "-o",
-        p(&desci),
-    ]));
+    // One reconstruction of the capture with `flags`, into OUT in the temporary folder.
+    let run = |out: &str, flags: &[&str]| {
+        let out = dir.path().join(out);
+        let mut args = vec![
+            "reconstruct",
+            p(&coded),
+            "--mask",
+            p(&mask),
+            "-q",
+            "-o",
+            p(&out),
+        ];
+        args.extend_from_slice(flags);
+        ok(&codedcam(&args));
+        out
+    };
+    let gap = run("gap.npy", &["--solver", "gap-tv"]);
+    let tv3 = run(
+        "tv3.npy",
+        &["--solver", "gap-tv3", "--temporal-weight", "1"],
+    );
+    let desci = run(
+        "desci.npy",
+        &["--solver", "desci", "--schedule", "25:4,12:4"],
+    );
     // OMP over the built-in dictionary, and desci warm-started from it (the built-in dictionary too).
-    let omp = dir.path().join("omp.npy");
-    ok(&codedcam(&[
-        "reconstruct",
-        p(&coded),
-        "--mask",
-        p(&mask),
-        "-q",
-        "-o",
-        p(&omp),
-    ]));
-    let desci_omp = dir.path().join("desci_omp.npy");
-    ok(&codedcam(&[
-        "reconstruct",
-        p(&coded),
-        "--mask",
-        p(&mask),
-        "--solver",
-        "desci",
-        "--warm-start",
-        "omp",
-        "--schedule",
-        "25:4,12:4",
-        "-q",
-        "-o",
-        p(&desci_omp),
-    ]));
-    let pnp_dict = dir.path().join("pnp_dict.npy");
-    ok(&codedcam(&[
-        "reconstruct",
-        p(&coded),
-        "--mask",
-        p(&mask),
-        "--solver",
-        "pnp-dict",
-        "--stride",
-        "2",
-        "--schedule",
-        "6:3,3:3",
-        "-q",
-        "-o",
-        p(&pnp_dict),
-    ]));
+    let omp = run("omp.npy", &[]);
+    let desci_omp = run(
+        "desci_omp.npy",
+        &[
+            "--solver",
+            "desci",
+            "--warm-start",
+            "omp",
+            "--schedule",
+            "25:4,12:4",
+        ],
+    );
+    let pnp_dict = run(
+        "pnp_dict.npy",
+        &[
+            "--solver",
+            "pnp-dict",
+            "--stride",
+            "2",
+            "--schedule",
+            "6:3,3:3",
+        ],
+    );
     let (g, t3, d) = (psnr(&gap), psnr(&tv3), psnr(&desci));
     let (o, d_o, pd) = (psnr(&omp), psnr(&desci_omp), psnr(&pnp_dict));
     eprintln!("pnp-dict {pd:.2} dB");
