@@ -1,6 +1,7 @@
 //! The typed array every reader returns, and its conversions to the library's video, mask and coded-image types.
 
 use crate::error::{parameter, Error, Result};
+use codedcam::video::first_where;
 use ndarray::{Array2, Array3, ArrayD, Dimension, Ix2, Ix3};
 use std::fmt;
 use std::path::Path;
@@ -588,14 +589,14 @@ impl Array {
         };
         let out: ArrayD<u8> = match (self, scale) {
             (Array::U8(a), Scale::Raw) => {
-                if let Some((i, v)) = a.indexed_iter().find(|&(_, &v)| v > 1) {
+                if let Some((i, v)) = first_where(a.view(), |v| v > 1) {
                     return Err(bad(i.slice().to_vec(), v.to_string()));
                 }
                 a.clone()
             }
             _ => {
                 let f = self.to_f32(scale);
-                if let Some((i, _)) = f.indexed_iter().find(|&(_, &v)| v != 0.0 && v != 1.0) {
+                if let Some((i, _)) = first_where(f.view(), |v| v != 0.0 && v != 1.0) {
                     let raw = each!(self, a => a[i.slice()].to_string());
                     return Err(bad(i.slice().to_vec(), raw));
                 }
@@ -624,10 +625,7 @@ fn rank_error(p: &Path, shape: &[usize], what: &str, expected: &str) -> Error {
 }
 
 fn check_finite_f32(p: &Path, v: &ArrayD<f32>, src: &Array) -> Result<()> {
-    if v.iter().all(|x| x.is_finite()) {
-        return Ok(());
-    }
-    if let Some((i, x)) = v.indexed_iter().find(|(_, x)| !x.is_finite()) {
+    if let Some((i, x)) = first_where(v.view(), |x: f32| !x.is_finite()) {
         let raw = each!(src, a => a[i.slice()].to_string());
         let note = if raw == x.to_string() {
             String::new()

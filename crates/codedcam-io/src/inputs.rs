@@ -130,7 +130,7 @@ pub fn load_any_mask(path: impl AsRef<Path>, var: Option<&str>) -> Result<Mask> 
     let raw = raw
         .into_dimensionality::<ndarray::Ix3>()
         .expect("checked 3-D");
-    if !raw.iter().all(|&v| v == 0.0 || v == 1.0) {
+    if codedcam::video::first_where(raw.view(), |v| v != 0.0 && v != 1.0).is_some() {
         // PNG frames of a binary mask are stored 0/255: the mask loader reads those.
         if let Ok(m) = crate::load_mask(path, var) {
             return Ok(Mask::Binary(m));

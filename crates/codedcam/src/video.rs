@@ -26,6 +26,33 @@ pub fn fmt_shape(shape: &[usize]) -> String {
     format!("({})", parts.join(", "))
 }
 
+/// The first element of `a` (in logical order) for which `bad` holds, with its index: the scan behind every
+/// input check. A contiguous array is first scanned in branch-free blocks the compiler vectorises (the common
+/// case, nothing bad, costs a fraction of a nanosecond per element); only when a block holds a bad value is the
+/// index searched for.
+///
+/// ```
+/// let a = ndarray::array![[0.5f32, 1.0], [2.0, -1.0]];
+/// let hit = codedcam::video::first_where(a.view(), |v| !(0.0..=1.0).contains(&v));
+/// assert_eq!(hit, Some(((1, 0), 2.0)));
+/// assert_eq!(codedcam::video::first_where(a.view(), f32::is_nan), None);
+/// ```
+pub fn first_where<A: Copy, D: Dimension>(
+    a: ArrayView<'_, A, D>,
+    bad: impl Fn(A) -> bool,
+) -> Option<(D::Pattern, A)> {
+    if let Some(s) = a.as_slice_memory_order()
+        && !s
+            .chunks(256)
+            .any(|c| c.iter().fold(false, |acc, &v| acc | bad(v)))
+    {
+        return None;
+    }
+    a.indexed_iter()
+        .find(|&(_, &v)| bad(v))
+        .map(|(i, &v)| (i, v))
+}
+
 /// Returns an error naming the first NaN or infinite element of `a`.
 ///
 /// ```
@@ -34,7 +61,7 @@ pub fn fmt_shape(shape: &[usize]) -> String {
 /// assert!(codedcam::video::check_finite("video", array![1.0f32, f32::NAN].view()).is_err());
 /// ```
 pub fn check_finite<D: Dimension>(what: &str, a: ArrayView<'_, f32, D>) -> Result<()> {
-    if let Some((idx, v)) = a.indexed_iter().find(|(_, v)| !v.is_finite()) {
+    if let Some((idx, v)) = first_where(a, |v: f32| !v.is_finite()) {
         return Err(Error::NonFinite {
             what: what.to_string(),
             index: idx.into_pattern_vec(),
@@ -54,10 +81,7 @@ pub fn check_finite<D: Dimension>(what: &str, a: ArrayView<'_, f32, D>) -> Resul
 /// assert!(e.to_string().contains("found 1.5 at (t, y, x) = (0, 0, 0)"));
 /// ```
 pub fn check_unit_range(what: &str, video: ndarray::ArrayView3<'_, f32>) -> Result<()> {
-    if let Some(((t, y, x), val)) = video
-        .indexed_iter()
-        .find(|&(_, &p)| !(0.0..=1.0).contains(&p))
-    {
+    if let Some(((t, y, x), val)) = first_where(video, |p| !(0.0..=1.0).contains(&p)) {
         return Err(Error::param(
             what,
             format!(

@@ -161,13 +161,12 @@ impl Mask {
                 values.shape(),
             ));
         }
-        if values.iter().all(|&v| v == 0.0 || v == 1.0) {
+        if crate::video::first_where(values.view(), |v| v != 0.0 && v != 1.0).is_none() {
             return Ok(Mask::Binary(values.mapv(|v| v as u8)));
         }
         check_finite("mask", values.view())?;
-        if let Some(((t, y, x), v)) = values
-            .indexed_iter()
-            .find(|&(_, &v)| !(0.0..=1.0).contains(&v))
+        if let Some(((t, y, x), v)) =
+            crate::video::first_where(values.view(), |v| !(0.0..=1.0).contains(&v))
         {
             return Err(crate::Error::param(
                 "mask",

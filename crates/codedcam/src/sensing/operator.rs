@@ -1,6 +1,6 @@
-use crate::video::{check_finite, BinaryMask, CodedImage, Video};
+use crate::video::{check_finite, first_where, BinaryMask, CodedImage, Video};
 use crate::{Error, Result};
-use ndarray::{Array2, Array3, ArrayView2, ArrayView3, ArrayViewMut2, ArrayViewMut3, Axis, Zip};
+use ndarray::{Array2, Array3, ArrayView2, ArrayView3, ArrayViewMut2, ArrayViewMut3, Zip};
 
 /// The coded-exposure operator `A`: video `E (T, H, W)` to coded image `I (H, W)`, `I = Σ_t S_t ⊙ E_t`.
 ///
@@ -46,10 +46,7 @@ impl CodedExposure {
             ));
         }
         check_finite("mask", mask.view())?;
-        if let Some((idx, v)) = mask
-            .indexed_iter()
-            .find(|&(_, &v)| !(0.0..=1.0).contains(&v))
-        {
+        if let Some((idx, v)) = first_where(mask.view(), |v| !(0.0..=1.0).contains(&v)) {
             return Err(Error::param(
                 "mask",
                 format!(
@@ -58,7 +55,13 @@ impl CodedExposure {
                 ),
             ));
         }
-        let gram = mask.map_axis(Axis(0), |s| s.iter().map(|v| v * v).sum::<f32>());
+        // Σ_t S_t², frame by frame (contiguous passes; the same additions in the same order as a sum over t).
+        let mut gram = Array2::<f32>::zeros((mask.shape()[1], mask.shape()[2]));
+        for frame in mask.outer_iter() {
+            Zip::from(&mut gram)
+                .and(&frame)
+                .for_each(|g, &m| *g += m * m);
+        }
         Ok(CodedExposure { mask, gram })
     }
 
@@ -69,7 +72,7 @@ impl CodedExposure {
     /// assert!(codedcam::sensing::CodedExposure::from_binary(&m).is_ok());
     /// ```
     pub fn from_binary(mask: &BinaryMask) -> Result<Self> {
-        if let Some((idx, v)) = mask.indexed_iter().find(|&(_, &v)| v > 1) {
+        if let Some((idx, v)) = first_where(mask.view(), |v| v > 1) {
             return Err(Error::param(
                 "mask",
                 format!("a binary mask holds only 0 and 1; found {v} at (t, y, x) = {idx:?}"),
