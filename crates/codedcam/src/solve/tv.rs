@@ -13,8 +13,8 @@
 //! `y` are updated), in 8-wide lanes: AVX2 intrinsics where the processor has them, loops the compiler
 //! vectorises otherwise. Both builds run the same IEEE operations in the same order as the plain two-pass
 //! loops, so the frames are bitwise those of the plain loops; only the f64 energy sums of Chambolle's
-//! stopping rule are summed in 8 fixed lanes instead of serially (a change of rounding, about 1e-16
-//! relative, in a quantity compared against a threshold of 2e-4).
+//! stopping rule are summed in 8 fixed lanes (pixel `x` of a row in lane `x mod 8`) instead of serially (a
+//! change of rounding, about 1e-16 relative, in a quantity compared against a threshold of 2e-4).
 
 use crate::{Error, Result};
 use ndarray::{ArrayView2, ArrayViewMut2};
@@ -46,6 +46,10 @@ pub struct TvScratch {
     b: Vec<f32>,
     c: Vec<f32>,
     d: Vec<f32>,
+    /// The `u` rows of the fused Chambolle iterations, and the duals before a fused pass (warm starts).
+    ring: Vec<f32>,
+    backup0: Vec<f32>,
+    backup1: Vec<f32>,
     warm: bool,
     primed: bool,
 }
@@ -62,10 +66,15 @@ impl TvScratch {
         TvScratch {
             h,
             w,
-            a: vec![0.0; n],
+            // The copies of a strided input and output are made only for such frames (GAP-TV's are
+            // contiguous): untouched memory is not faulted in.
+            a: Vec::new(),
             b: vec![0.0; n],
             c: vec![0.0; n],
-            d: vec![0.0; n],
+            d: Vec::new(),
+            ring: Vec::new(),
+            backup0: Vec::new(),
+            backup1: Vec::new(),
             warm: false,
             primed: false,
         }
@@ -125,6 +134,9 @@ struct Frame<'a> {
     d1: &'a mut [f32],
     d2: &'a mut [f32],
     u: &'a mut [f32],
+    ring: &'a mut Vec<f32>,
+    backup0: &'a mut Vec<f32>,
+    backup1: &'a mut Vec<f32>,
     /// Whether the duals were reset for this call.
     reset: bool,
 }
@@ -148,11 +160,15 @@ impl TvScratch {
             b: d1,
             c: d2,
             d: ucopy,
+            ring,
+            backup0,
+            backup1,
             ..
         } = self;
         let f: &[f32] = match f.as_slice() {
             Some(s) => s,
             None => {
+                fcopy.resize(h * w, 0.0);
                 for (d, v) in fcopy.iter_mut().zip(f.iter()) {
                     *d = *v;
                 }
@@ -165,7 +181,10 @@ impl TvScratch {
         }
         let u: &mut [f32] = match out.as_slice_mut() {
             Some(s) => s,
-            None => ucopy,
+            None => {
+                ucopy.resize(h * w, 0.0);
+                ucopy
+            }
         };
         if !lazy {
             u.copy_from_slice(f);
@@ -175,6 +194,9 @@ impl TvScratch {
             d1,
             d2,
             u,
+            ring,
+            backup0,
+            backup1,
             reset,
         }
     }
@@ -262,25 +284,78 @@ pub fn denoise_chambolle(
     let lazy = weight != 0.0 && iterations > 0 && h * w > 0;
     let fr = scratch.frame(&f, &mut out, lazy);
     if lazy {
-        let mut u_set = false;
         let size = (h * w) as f64;
-        let mut e_init = 0f64;
-        let mut e_prev = 0f64;
-        for i in 0..iterations {
-            // One fused sweep: u = f + d (d the divergence-like term of p, as scikit-image; E = ‖d‖²), then
-            // p ← (p − τ g)/(1 + τ/w |g|) with g the forward differences of u (zero on the last row/column).
-            let update_u = i > 0 || !fr.reset;
-            let (e, tvsum) =
-                kernels::chambolle_sweep(fr.f, fr.d1, fr.d2, fr.u, w, weight, update_u);
-            u_set |= update_u;
-            let e = (e + weight as f64 * tvsum) / size;
+        let energy = |(e, tvsum): (f64, f64)| (e + weight as f64 * tvsum) / size;
+        // The stopping rule on the energy of iteration i; `None`: go on.
+        let stops = |i: usize, e: f64, e_init: &mut f64, e_prev: &mut f64| -> bool {
             if i == 0 {
-                e_init = e;
-                e_prev = e;
-            } else if (e_prev - e).abs() < CHAMBOLLE_EPS as f64 * e_init {
-                break;
+                (*e_init, *e_prev) = (e, e);
+                false
+            } else if (*e_prev - e).abs() < CHAMBOLLE_EPS as f64 * *e_init {
+                true
             } else {
-                e_prev = e;
+                *e_prev = e;
+                false
+            }
+        };
+        let (mut e_init, mut e_prev) = (0f64, 0f64);
+        let mut u_set = false;
+        let mut i = 0;
+        let mut energies = [(0f64, 0f64); kernels::MAX_FUSED];
+        'outer: while i < iterations {
+            // Up to MAX_FUSED iterations in one pass (see kernels::chambolle_pass), then the stopping rule
+            // on each of their energies. Should it stop inside the pass, the pass is undone (the duals
+            // restored from before it, or reset when it started from zero) and replayed one sweep at a
+            // time up to the stopping iteration: the result is the iteration-by-iteration one.
+            let k = (iterations - i).min(kernels::MAX_FUSED);
+            let fresh = i == 0 && fr.reset;
+            let first = i;
+            if k > 1 {
+                if !fresh {
+                    fr.backup0.clear();
+                    fr.backup0.extend_from_slice(fr.d1);
+                    fr.backup1.clear();
+                    fr.backup1.extend_from_slice(fr.d2);
+                }
+                let es = &mut energies[..k];
+                kernels::chambolle_pass(fr.f, fr.d1, fr.d2, fr.u, w, weight, fresh, fr.ring, es);
+                let stop =
+                    (0..k).find(|&j| stops(first + j, energy(es[j]), &mut e_init, &mut e_prev));
+                match stop {
+                    Some(j) if j + 1 < k => {
+                        if fresh {
+                            // The first sweep writes every dual without reading them.
+                        } else {
+                            fr.d1.copy_from_slice(fr.backup0);
+                            fr.d2.copy_from_slice(fr.backup1);
+                        }
+                        for jj in 0..=j {
+                            let update_u = first + jj > 0 || !fr.reset;
+                            kernels::chambolle_sweep(fr.f, fr.d1, fr.d2, fr.u, w, weight, update_u);
+                        }
+                        u_set = true;
+                        break 'outer;
+                    }
+                    Some(_) => {
+                        u_set = true;
+                        break 'outer;
+                    }
+                    None => {
+                        u_set = true;
+                        i += k;
+                    }
+                }
+            } else {
+                // One sweep: u = f + d (d the divergence-like term of p, as scikit-image; E = ‖d‖²), then
+                // p ← (p − τ g)/(1 + τ/w |g|) with g the forward differences of u (zero on the last
+                // row/column).
+                let update_u = !fresh;
+                let es = kernels::chambolle_sweep(fr.f, fr.d1, fr.d2, fr.u, w, weight, update_u);
+                u_set |= update_u;
+                if stops(i, energy(es), &mut e_init, &mut e_prev) {
+                    break;
+                }
+                i += 1;
             }
         }
         if !u_set {
@@ -294,7 +369,9 @@ pub fn denoise_chambolle(
 /// The fused row loops of the two denoisers, in lanes the compiler vectorises: compiled once for the
 /// baseline target and once with AVX2 + FMA, chosen at run time ([`crate::cpu::Features`]); the environment
 /// variable `CODEDCAM_KERNEL=portable` forces the baseline build. Neither build contracts a multiply and an
-/// add into one FMA, and the sums run in the same fixed lanes in both, so both give bitwise the same result.
+/// add into one FMA where that would change a rounding (the one FMA, `d² + acc` in f64, rounds once as the
+/// add does, `d²` of an f32 being exact in f64), and the sums run in the same fixed lanes in both, so both
+/// give bitwise the same result.
 pub(crate) mod kernels {
     use crate::cpu::{Features, Kernel};
     use std::sync::OnceLock;
@@ -320,7 +397,7 @@ pub(crate) mod kernels {
     }
 
     /// `u = f + d` on one row, `d = −p0 − p1 + p0(row above) + p1(left)` (the terms that fall outside the
-    /// frame left out); adds `d²` to `acc`.
+    /// frame left out); adds `d²` to `acc`, pixel `x` to lane `x mod 8`.
     #[inline(always)]
     fn chambolle_u_row<const SIMD: bool, const UP: bool>(
         f: &[f32],
@@ -333,43 +410,33 @@ pub(crate) mod kernels {
         let w = u.len();
         let (f, p0, p1) = (&f[..w], &p0[..w], &p1[..w]);
         let p0_up = if UP { &p0_up[..w] } else { p0_up };
-        let term = |x: usize, left: bool| {
-            let mut d = -p0[x] - p1[x];
-            if UP {
-                d += p0_up[x];
-            }
-            if left {
-                d += p1[x - 1];
-            }
-            d
-        };
-        let d = term(0, false);
-        u[0] = f[0] + d;
-        acc[0] += (d as f64) * (d as f64);
         #[allow(unused_mut)]
-        let mut x = 1;
+        let mut x = 0;
         #[cfg(target_arch = "x86_64")]
         if SIMD {
             // SAFETY: `SIMD` is set only in the build that runs on processors with AVX2 and FMA.
             x = unsafe { avx2::chambolle_u_chunks::<UP>(f, p0, p1, p0_up, u, acc) };
         }
-        while x + LANES <= w {
-            for (j, a) in acc.iter_mut().enumerate() {
-                let d = term(x + j, true);
-                u[x + j] = f[x + j] + d;
+        while x < w {
+            for (j, a) in acc.iter_mut().enumerate().take(w - x) {
+                let k = x + j;
+                let mut d = -p0[k] - p1[k];
+                if UP {
+                    d += p0_up[k];
+                }
+                if k > 0 {
+                    d += p1[k - 1];
+                }
+                u[k] = f[k] + d;
                 *a += (d as f64) * (d as f64);
             }
             x += LANES;
         }
-        for (j, xx) in (x..w).enumerate() {
-            let d = term(xx, true);
-            u[xx] = f[xx] + d;
-            acc[j] += (d as f64) * (d as f64);
-        }
     }
 
     /// Chambolle's dual update on one row from `u` (this row) and `u_dn` (the next one, unless `DOWN` is
-    /// false: the last row); adds `|g|` to `acc`. `FRESH`: the duals are taken as zero (not read).
+    /// false: the last row); adds `|g|` to `acc`, pixel `x` to lane `x mod 8`. `FRESH`: the duals are taken
+    /// as zero (not read).
     #[inline(always)]
     fn chambolle_p_row<const SIMD: bool, const DOWN: bool, const FRESH: bool>(
         u: &[f32],
@@ -389,25 +456,19 @@ pub(crate) mod kernels {
             // SAFETY: `SIMD` is set only in the build that runs on processors with AVX2 and FMA.
             x = unsafe { avx2::chambolle_p_chunks::<DOWN, FRESH>(u, u_dn, p0, p1, weight, acc) };
         }
-        let mut update = |x: usize, g1: f32| -> f64 {
-            let g0 = if DOWN { u_dn[x] - u[x] } else { 0.0 };
-            let nrm = (g0 * g0 + g1 * g1).sqrt();
-            let den = 1.0 + nrm * TAU / weight;
-            let (a, b) = if FRESH { (0.0, 0.0) } else { (p0[x], p1[x]) };
-            p0[x] = (a - TAU * g0) / den;
-            p1[x] = (b - TAU * g1) / den;
-            nrm as f64
-        };
-        while x + LANES < w {
-            for (j, a) in acc.iter_mut().enumerate() {
+        while x < w {
+            for (j, a) in acc.iter_mut().enumerate().take(w - x) {
                 let k = x + j;
-                *a += update(k, u[k + 1] - u[k]);
+                let g1 = if k + 1 < w { u[k + 1] - u[k] } else { 0.0 };
+                let g0 = if DOWN { u_dn[k] - u[k] } else { 0.0 };
+                let nrm = (g0 * g0 + g1 * g1).sqrt();
+                let den = 1.0 + nrm * TAU / weight;
+                let (pa, pb) = if FRESH { (0.0, 0.0) } else { (p0[k], p1[k]) };
+                p0[k] = (pa - TAU * g0) / den;
+                p1[k] = (pb - TAU * g1) / den;
+                *a += nrm as f64;
             }
             x += LANES;
-        }
-        for (j, k) in (x..w).enumerate() {
-            let g1 = if k + 1 < w { u[k + 1] - u[k] } else { 0.0 };
-            acc[j] += update(k, g1);
         }
     }
 
@@ -418,8 +479,9 @@ pub(crate) mod kernels {
         use super::{LANES, TAU};
         use std::arch::x86_64::*;
 
-        /// The chunks `x = 1, 9, …` (while `x + 8 ≤ w`) of [`super::chambolle_u_row`]; returns the first
-        /// `x` not done.
+        /// The chunks `x = 0, 8, …` (while `x + 8 ≤ w`) of [`super::chambolle_u_row`]; returns the first
+        /// `x` not done. The first chunk's left neighbours are `−0.0, p1[0..7]` (adding −0.0 leaves every
+        /// value as it is, so pixel 0 gets exactly the scalar loop's `d`).
         ///
         /// # Safety
         ///
@@ -436,9 +498,13 @@ pub(crate) mod kernels {
         ) -> usize {
             let w = u.len();
             assert!(f.len() >= w && p0.len() >= w && p1.len() >= w && (!UP || p0_up.len() >= w));
-            let mut x = 1;
-            // SAFETY: every load and store below reads or writes 8 values at x or x − 1 with x ≥ 1 and
-            // x + 8 ≤ w, within the slices (checked above).
+            let mut x = 0;
+            let mut first_left = [-0.0f32; LANES];
+            if w >= LANES {
+                first_left[1..].copy_from_slice(&p1[..LANES - 1]);
+            }
+            // SAFETY: every load and store below reads or writes 8 values at x (or at x − 1 for x ≥ 8) with
+            // x + 8 ≤ w, within the slices (checked above), or the 8 values of `first_left`.
             unsafe {
                 let sign = _mm256_set1_ps(-0.0);
                 let mut lo = _mm256_loadu_pd(acc.as_ptr());
@@ -450,13 +516,20 @@ pub(crate) mod kernels {
                     if UP {
                         d = _mm256_add_ps(d, _mm256_loadu_ps(p0_up.as_ptr().add(x)));
                     }
-                    d = _mm256_add_ps(d, _mm256_loadu_ps(p1.as_ptr().add(x - 1)));
+                    let left = if x == 0 {
+                        first_left.as_ptr()
+                    } else {
+                        p1.as_ptr().add(x - 1)
+                    };
+                    d = _mm256_add_ps(d, _mm256_loadu_ps(left));
                     let fv = _mm256_loadu_ps(f.as_ptr().add(x));
                     _mm256_storeu_ps(u.as_mut_ptr().add(x), _mm256_add_ps(fv, d));
                     let dl = _mm256_cvtps_pd(_mm256_castps256_ps128(d));
                     let dh = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(d));
-                    lo = _mm256_add_pd(lo, _mm256_mul_pd(dl, dl));
-                    hi = _mm256_add_pd(hi, _mm256_mul_pd(dh, dh));
+                    // d² of an f32 is exact in f64, so the fused multiply-add rounds once, as the
+                    // scalar loop's add does: bitwise the same sums.
+                    lo = _mm256_fmadd_pd(dl, dl, lo);
+                    hi = _mm256_fmadd_pd(dh, dh, hi);
                     x += LANES;
                 }
                 _mm256_storeu_pd(acc.as_mut_ptr(), lo);
@@ -465,8 +538,9 @@ pub(crate) mod kernels {
             x
         }
 
-        /// The chunks `x = 0, 8, …` (while `x + 8 < w`) of [`super::chambolle_p_row`]; returns the first
-        /// `x` not done.
+        /// The chunks `x = 0, 8, …` (while `x + 8 ≤ w`) of [`super::chambolle_p_row`]; returns the first
+        /// `x` not done. In a chunk that ends the row, the right neighbour of the last pixel is itself
+        /// (`u − u = +0.0`, the scalar loop's zero difference there).
         ///
         /// # Safety
         ///
@@ -484,17 +558,27 @@ pub(crate) mod kernels {
             let w = u.len();
             assert!(p0.len() >= w && p1.len() >= w && (!DOWN || u_dn.len() >= w));
             let mut x = 0;
-            // SAFETY: every load and store below touches 8 values at x or x + 1 with x + 8 < w, within
-            // the slices (checked above).
+            let mut last_right = [0f32; LANES];
+            if w >= LANES {
+                last_right[..LANES - 1].copy_from_slice(&u[w - LANES + 1..w]);
+                last_right[LANES - 1] = u[w - 1];
+            }
+            // SAFETY: every load and store below touches 8 values at x, or at x + 1 when x + 8 < w, with
+            // x + 8 ≤ w, within the slices (checked above), or the 8 values of `last_right`.
             unsafe {
                 let one = _mm256_set1_ps(1.0);
                 let tau = _mm256_set1_ps(TAU);
                 let wv = _mm256_set1_ps(weight);
                 let mut lo = _mm256_loadu_pd(acc.as_ptr());
                 let mut hi = _mm256_loadu_pd(acc.as_ptr().add(4));
-                while x + LANES < w {
+                while x + LANES <= w {
                     let uc = _mm256_loadu_ps(u.as_ptr().add(x));
-                    let g1 = _mm256_sub_ps(_mm256_loadu_ps(u.as_ptr().add(x + 1)), uc);
+                    let right = if x + LANES < w {
+                        u.as_ptr().add(x + 1)
+                    } else {
+                        last_right.as_ptr()
+                    };
+                    let g1 = _mm256_sub_ps(_mm256_loadu_ps(right), uc);
                     let g0 = if DOWN {
                         _mm256_sub_ps(_mm256_loadu_ps(u_dn.as_ptr().add(x)), uc)
                     } else {
@@ -662,6 +746,190 @@ pub(crate) mod kernels {
         chambolle_sweep_body::<false>(f, p0, p1, u, w, weight, update_u)
     }
 
+    /// The most Chambolle iterations [`chambolle_pass`] runs in one pass over the frame.
+    pub(crate) const MAX_FUSED: usize = 8;
+
+    /// `k ≤ MAX_FUSED` Chambolle iterations in one pass over the frame, as a wavefront: at each step,
+    /// iteration `m` works on row `y − m` (its `u` row `y − m + 1`, then its duals of row `y − m`), so the
+    /// rows in flight stay in the L1 cache instead of the whole frame streaming through memory once per
+    /// iteration. Iteration `m` reads only rows of the duals that iteration `m − 1` has finished and that
+    /// no later iteration has overwritten (the in-place update of one sweep, one row behind), and each
+    /// iteration runs the row loops of [`chambolle_sweep`] in the same order: the duals, the last
+    /// iteration's `u` and every iteration's energies `(Σ d², Σ |g|)` (into `energies[..k]`) are bitwise
+    /// those of `k` calls of [`chambolle_sweep`]. `fresh`: the first iteration starts from zero duals
+    /// (`update_u` false there). `ring` holds the `u` rows of all but the last iteration (resized here);
+    /// `u` receives the last iteration's.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn chambolle_pass(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        fresh: bool,
+        ring: &mut Vec<f32>,
+        energies: &mut [(f64, f64)],
+    ) {
+        chambolle_pass_on(simd(), f, p0, p1, u, w, weight, fresh, ring, energies)
+    }
+
+    /// [`chambolle_pass`] on the AVX2 build (`simd`, where the processor has it) or the baseline one.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn chambolle_pass_on(
+        simd: bool,
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        fresh: bool,
+        ring: &mut Vec<f32>,
+        energies: &mut [(f64, f64)],
+    ) {
+        let k = energies.len();
+        assert!(
+            (1..=MAX_FUSED).contains(&k),
+            "1 to {MAX_FUSED} fused iterations"
+        );
+        if u.is_empty() || w == 0 {
+            energies.fill((0.0, 0.0));
+            return;
+        }
+        ring.resize(2 * w * (k - 1), 0.0);
+        let _ = simd;
+        #[cfg(target_arch = "x86_64")]
+        if simd && Features::get().avx2_fma {
+            // SAFETY: the processor has AVX2 and FMA (checked just above).
+            return unsafe { chambolle_pass_avx2(f, p0, p1, u, w, weight, fresh, ring, energies) };
+        }
+        chambolle_pass_body::<false>(f, p0, p1, u, w, weight, fresh, ring, energies)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    fn chambolle_pass_avx2(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        fresh: bool,
+        ring: &mut [f32],
+        energies: &mut [(f64, f64)],
+    ) {
+        chambolle_pass_body::<true>(f, p0, p1, u, w, weight, fresh, ring, energies)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn chambolle_pass_body<const SIMD: bool>(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        u: &mut [f32],
+        w: usize,
+        weight: f32,
+        fresh: bool,
+        ring: &mut [f32],
+        energies: &mut [(f64, f64)],
+    ) {
+        let k = energies.len();
+        let h = u.len() / w;
+        let mut ea = [[0f64; LANES]; MAX_FUSED];
+        let mut ta = [[0f64; LANES]; MAX_FUSED];
+        for step in 0..h + k - 1 {
+            for m in 0..k.min(step + 1) {
+                let y = step - m;
+                if y >= h {
+                    continue;
+                }
+                let (r, n) = (y * w, (y + 1) * w);
+                if fresh && m == 0 {
+                    // From zero duals: u = f, so the duals come from f (as chambolle_sweep's first sweep).
+                    if y + 1 < h {
+                        let (cur, dn) = (&f[r..n], &f[n..n + w]);
+                        chambolle_p_row::<SIMD, true, true>(
+                            cur,
+                            dn,
+                            &mut p0[r..],
+                            &mut p1[r..],
+                            weight,
+                            &mut ta[m],
+                        );
+                    } else {
+                        let cur = &f[r..n];
+                        chambolle_p_row::<SIMD, false, true>(
+                            cur,
+                            &[],
+                            &mut p0[r..],
+                            &mut p1[r..],
+                            weight,
+                            &mut ta[m],
+                        );
+                    }
+                    continue;
+                }
+                // Iteration m's u rows: the output itself for the last one, two rows of `ring` otherwise
+                // (row y in slot y mod 2).
+                let last = m + 1 == k;
+                let slots: &mut [f32] = if last {
+                    &mut *u
+                } else {
+                    &mut ring[2 * w * m..2 * w * (m + 1)]
+                };
+                let at = |row: usize| if last { row * w } else { (row % 2) * w };
+                if y == 0 {
+                    chambolle_u_row::<SIMD, false>(
+                        f,
+                        p0,
+                        p1,
+                        &[],
+                        &mut slots[at(0)..at(0) + w],
+                        &mut ea[m],
+                    );
+                }
+                if y + 1 < h {
+                    let a = at(y + 1);
+                    chambolle_u_row::<SIMD, true>(
+                        &f[n..],
+                        &p0[n..],
+                        &p1[n..],
+                        &p0[r..n],
+                        &mut slots[a..a + w],
+                        &mut ea[m],
+                    );
+                    let (c, d) = (at(y), at(y + 1));
+                    let (cur, dn) = (&slots[c..c + w], &slots[d..d + w]);
+                    chambolle_p_row::<SIMD, true, false>(
+                        cur,
+                        dn,
+                        &mut p0[r..],
+                        &mut p1[r..],
+                        weight,
+                        &mut ta[m],
+                    );
+                } else {
+                    let c = at(y);
+                    chambolle_p_row::<SIMD, false, false>(
+                        &slots[c..c + w],
+                        &[],
+                        &mut p0[r..],
+                        &mut p1[r..],
+                        weight,
+                        &mut ta[m],
+                    );
+                }
+            }
+        }
+        for (m, e) in energies.iter_mut().enumerate() {
+            *e = (lane_sum(&ea[m]), lane_sum(&ta[m]));
+        }
+    }
+
     /// `u = f − (D_hᵀ z_h + D_vᵀ z_v)/2` on one row (`zv_up`: the vertical duals of the row above, unless
     /// `UP` is false: the first row; `DOWN` false: the last row, whose vertical duals are unused).
     #[inline(always)]
@@ -826,7 +1094,7 @@ pub(crate) mod kernels {
 
 #[cfg(test)]
 mod tests {
-    use super::kernels::{chambolle_sweep_on, clipping_sweep_on};
+    use super::kernels::{chambolle_pass_on, chambolle_sweep_on, clipping_sweep_on, MAX_FUSED};
     use super::*;
 
     /// The loops before fusion (one pass per term, serial sums), the reference of the fused kernels.
@@ -920,7 +1188,16 @@ mod tests {
     }
 
     /// Odd sizes (tails of the 8-wide lanes, one row, one column) as well as a lane multiple.
-    const SIZES: [(usize, usize); 6] = [(1, 1), (1, 9), (9, 1), (5, 17), (16, 16), (13, 30)];
+    const SIZES: [(usize, usize); 8] = [
+        (1, 1),
+        (1, 9),
+        (9, 1),
+        (5, 17),
+        (16, 16),
+        (13, 30),
+        (3, 8),
+        (6, 24),
+    ];
 
     #[test]
     fn fused_chambolle_sweep_equals_the_unfused_loops_on_every_build() {
@@ -944,6 +1221,144 @@ mod tests {
             }
             assert!(rp0.iter().chain(&rp1).any(|&v| v != 0.0) || h * w == 1);
         }
+    }
+
+    #[test]
+    fn fused_chambolle_pass_equals_one_sweep_at_a_time_on_every_build() {
+        for (h, w) in SIZES {
+            let f = frame(h, w, 6);
+            for simd in [false, true] {
+                for k in 1..=MAX_FUSED {
+                    for fresh in [true, false] {
+                        // Start from the duals of two earlier sweeps (a warm start) or from garbage that
+                        // a fresh pass must not read.
+                        let (mut p0, mut p1) = (vec![0.0; h * w], vec![0.0; h * w]);
+                        let mut u = f.clone();
+                        if fresh {
+                            p0.fill(f32::NAN);
+                            p1.fill(3.0);
+                        } else {
+                            for _ in 0..2 {
+                                chambolle_sweep_on(
+                                    simd, &f, &mut p0, &mut p1, &mut u, w, 0.3, true,
+                                );
+                            }
+                        }
+                        let (mut q0, mut q1, mut qu) = (p0.clone(), p1.clone(), vec![-1.0; h * w]);
+                        let mut want = Vec::new();
+                        for j in 0..k {
+                            let update_u = j > 0 || !fresh;
+                            let e = chambolle_sweep_on(
+                                simd, &f, &mut q0, &mut q1, &mut qu, w, 0.3, update_u,
+                            );
+                            want.push(e);
+                        }
+                        let mut got = vec![(0.0, 0.0); k];
+                        let mut ring = Vec::new();
+                        let mut pu = vec![-1.0; h * w];
+                        chambolle_pass_on(
+                            simd, &f, &mut p0, &mut p1, &mut pu, w, 0.3, fresh, &mut ring, &mut got,
+                        );
+                        let what = format!("{h}x{w}, simd {simd}, {k} iterations, fresh {fresh}");
+                        assert_eq!(got, want, "energies, {what}");
+                        assert!(
+                            p0.iter().zip(&q0).all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "p0, {what}"
+                        );
+                        assert!(
+                            p1.iter().zip(&q1).all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "p1, {what}"
+                        );
+                        assert!(
+                            pu.iter().zip(&qu).all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "u, {what}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Chambolle denoising one sweep at a time with the stopping rule, as before the sweeps were fused;
+    /// returns the output and the number of sweeps run.
+    fn chambolle_one_sweep_at_a_time(
+        f: &[f32],
+        w: usize,
+        weight: f32,
+        iterations: usize,
+        p: Option<(&mut Vec<f32>, &mut Vec<f32>)>,
+    ) -> (Vec<f32>, usize) {
+        let n = f.len();
+        let (mut z0, mut z1) = (vec![0.0; n], vec![0.0; n]);
+        let fresh = p.is_none();
+        let (p0, p1) = p.unwrap_or((&mut z0, &mut z1));
+        let mut u = f.to_vec();
+        let (mut e_init, mut e_prev, mut ran) = (0f64, 0f64, 0);
+        for i in 0..iterations {
+            let (e, tv) = kernels::chambolle_sweep(f, p0, p1, &mut u, w, weight, i > 0 || !fresh);
+            ran += 1;
+            let e = (e + weight as f64 * tv) / n as f64;
+            if i == 0 {
+                (e_init, e_prev) = (e, e);
+            } else if (e_prev - e).abs() < CHAMBOLLE_EPS as f64 * e_init {
+                break;
+            } else {
+                e_prev = e;
+            }
+        }
+        (u, ran)
+    }
+
+    #[test]
+    fn fused_chambolle_denoising_stops_where_one_sweep_at_a_time_does() {
+        let (h, w) = (13, 30);
+        let f = frame(h, w, 7);
+        let fa = ndarray::Array2::from_shape_vec((h, w), f.clone()).unwrap();
+        let mut stopped_inside_a_pass = false;
+        for weight in [0.02f32, 0.1, 0.3, 2.0] {
+            for iterations in [1, 2, 5, 8, 9, 13, 40, 200] {
+                // From zero duals on every call.
+                let (want, ran) = chambolle_one_sweep_at_a_time(&f, w, weight, iterations, None);
+                stopped_inside_a_pass |= ran < iterations && ran % MAX_FUSED != 0;
+                let mut out = ndarray::Array2::zeros((h, w));
+                let mut s = TvScratch::new(h, w);
+                denoise_chambolle(fa.view(), weight, iterations, out.view_mut(), &mut s).unwrap();
+                let got = out.as_slice().unwrap();
+                assert!(
+                    got.iter()
+                        .zip(&want)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "weight {weight}, {iterations} iterations ({ran} run)"
+                );
+                // Warm-started: the second call starts from the first call's duals.
+                let (mut p0, mut p1) = (vec![0.0; h * w], vec![0.0; h * w]);
+                chambolle_one_sweep_at_a_time(&f, w, weight, iterations, Some((&mut p0, &mut p1)));
+                let (want, _) = chambolle_one_sweep_at_a_time(
+                    &f,
+                    w,
+                    weight,
+                    iterations,
+                    Some((&mut p0, &mut p1)),
+                );
+                let mut s = TvScratch::new(h, w);
+                s.set_warm_start(true);
+                for _ in 0..2 {
+                    denoise_chambolle(fa.view(), weight, iterations, out.view_mut(), &mut s)
+                        .unwrap();
+                }
+                let got = out.as_slice().unwrap();
+                assert!(
+                    got.iter()
+                        .zip(&want)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "warm, weight {weight}, {iterations} iterations"
+                );
+            }
+        }
+        assert!(
+            stopped_inside_a_pass,
+            "no case stopped inside a fused pass: the test misses the replay"
+        );
     }
 
     #[test]
