@@ -707,8 +707,9 @@ pub struct CodingStats {
 /// ```
 #[derive(Debug, Clone)]
 pub struct BatchOmp {
-    atoms: Vec<f32>,
-    gram: Vec<f32>,
+    /// The atoms and their Gram matrix, shared by the coders [`BatchOmp::with_params`] makes.
+    atoms: std::sync::Arc<[f32]>,
+    gram: std::sync::Arc<[f32]>,
     k: usize,
     n: usize,
     params: ValidOmpParams,
@@ -729,11 +730,32 @@ impl BatchOmp {
         let atoms: Vec<f32> = atoms.as_standard_layout().iter().copied().collect();
         let gram = gemm::gram(&atoms, k, n);
         Ok(BatchOmp {
-            atoms,
-            gram,
+            atoms: atoms.into(),
+            gram: gram.into(),
             k,
             n,
             params,
+        })
+    }
+
+    /// The same dictionary with other parameters: the atoms and the Gram matrix are shared, not
+    /// recomputed (a denoiser whose tolerance changes from call to call builds the Gram matrix once).
+    ///
+    /// ```
+    /// use codedcam::sparse::{BatchOmp, OmpParams};
+    /// let atoms = ndarray::array![[1.0f32, 0.0], [0.0, 1.0]];
+    /// let one = BatchOmp::new(atoms.view(), &OmpParams::sparsity(1)).unwrap();
+    /// let two = one.with_params(&OmpParams::sparsity(2)).unwrap();
+    /// assert_eq!((two.params().max_atoms(), two.gram()), (2, one.gram()));
+    /// assert!(one.with_params(&OmpParams::sparsity(3)).is_err());
+    /// ```
+    pub fn with_params(&self, params: &OmpParams) -> Result<Self> {
+        Ok(BatchOmp {
+            atoms: self.atoms.clone(),
+            gram: self.gram.clone(),
+            k: self.k,
+            n: self.n,
+            params: params.validate(self.k, self.n)?,
         })
     }
 

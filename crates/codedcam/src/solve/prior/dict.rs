@@ -36,6 +36,8 @@ const BAND_PATCHES: usize = 8192;
 #[derive(Debug, Clone)]
 pub struct DictDenoiser {
     dict: Dictionary,
+    /// Batch-OMP over the atoms: its Gram matrix is computed once, here, for every call.
+    coder: BatchOmp,
     stride: usize,
     /// The residual target in units of the patch noise `σ·√n` (Elad and Aharon's 1.15).
     pub gain: f32,
@@ -62,8 +64,10 @@ impl DictDenoiser {
                 ),
             ));
         }
+        let coder = BatchOmp::new(dict.atoms(), &OmpParams::sparsity(1))?;
         Ok(DictDenoiser {
             dict,
+            coder,
             stride,
             gain: 1.15,
             max_atoms: 32,
@@ -106,7 +110,7 @@ impl Denoiser for DictDenoiser {
         let (ys, xs) = (origins(h, m, self.stride), origins(w, m, self.stride));
         let epsilon = self.gain * sigma * (n as f32).sqrt();
         let params = OmpParams::error(epsilon, Some(self.max_atoms.min(n)));
-        let coder = BatchOmp::new(self.dict.atoms(), &params)?;
+        let coder = self.coder.with_params(&params)?;
         // Bands of patch rows, at most about BAND_PATCHES patches each, keep the working set small whatever
         // the image size; each image row sums its patches in a fixed order (band by band, then left to right),
         // so the result is bitwise the same for any thread count.
