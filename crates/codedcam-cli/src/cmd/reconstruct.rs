@@ -401,6 +401,8 @@ pub(super) struct Setup {
     pub mask: codedcam::sensing::Mask,
     pub dict: Option<codedcam::dict::Dictionary>,
     pub options: SolverOptions,
+    /// The joint colour refinement's settings, checked (with `--bayer`).
+    pub joint: Option<JointParams>,
 }
 
 pub fn run(a: ReconstructArgs) -> Result<()> {
@@ -452,6 +454,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         mask,
         dict,
         options,
+        joint,
     } = setup(&a, mask, threads)?;
     // A colour reconstruction also holds the demosaicked video and its clipped copy, 3 channels each; the
     // joint refinement its colour iterate, the three opponent components and the TV's dual (3 more per voxel).
@@ -476,6 +479,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         coded.view(),
         dict.as_ref(),
         &options,
+        joint,
     )
 }
 
@@ -507,9 +511,7 @@ fn setup(
         (false, _) => None,
     };
     let schedule = a.schedule.as_deref().map(parse_schedule).transpose()?;
-    if a.bayer.is_some() {
-        joint_params(a)?;
-    }
+    let joint = a.bayer.map(|_| joint_params(a)).transpose()?;
     if schedule.is_some() && !matches!(solver, Solver::Desci | Solver::PnpDict) {
         bail!("--schedule applies to --solver desci and pnp-dict only (got --solver {solver})");
     }
@@ -541,6 +543,7 @@ fn setup(
         mask,
         dict,
         options,
+        joint,
     })
 }
 
@@ -555,6 +558,7 @@ fn run_one(
     coded: ndarray::ArrayView2<'_, f32>,
     dict: Option<&codedcam::dict::Dictionary>,
     options: &SolverOptions,
+    joint: Option<JointParams>,
 ) -> Result<()> {
     let bar = progress_bar(a.quiet, 0, solver_label(solver));
     let observer = |p: SolverProgress| {
@@ -565,12 +569,12 @@ fn run_one(
         bar.set_position(p.done as u64);
     };
     let started = std::time::Instant::now();
-    if let Some(bayer) = a.bayer {
+    if let (Some(bayer), Some(joint)) = (a.bayer, joint) {
         let colour = ColourOptions {
             bayer,
             method: a.colour_method,
             demosaic: a.demosaic,
-            joint: joint_params(a)?,
+            joint,
         };
         let (estimate, infos) = codedcam::parallel::with_threads(threads, || {
             codedcam::colour::reconstruct(
