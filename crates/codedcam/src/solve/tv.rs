@@ -286,7 +286,7 @@ pub fn denoise_chambolle(
     if lazy {
         let size = (h * w) as f64;
         let energy = |(e, tvsum): (f64, f64)| (e + weight as f64 * tvsum) / size;
-        // The stopping rule on the energy of iteration i; `None`: go on.
+        // The stopping rule on the energy of iteration i: true to stop there.
         let stops = |i: usize, e: f64, e_init: &mut f64, e_prev: &mut f64| -> bool {
             if i == 0 {
                 (*e_init, *e_prev) = (e, e);
@@ -323,9 +323,9 @@ pub fn denoise_chambolle(
                     (0..k).find(|&j| stops(first + j, energy(es[j]), &mut e_init, &mut e_prev));
                 match stop {
                     Some(j) if j + 1 < k => {
-                        if fresh {
-                            // The first sweep writes every dual without reading them.
-                        } else {
+                        // From zero duals, the replay's first sweep writes every dual without reading
+                        // them; otherwise the duals are put back as they were before the pass.
+                        if !fresh {
                             fr.d1.copy_from_slice(fr.backup0);
                             fr.d2.copy_from_slice(fr.backup1);
                         }
