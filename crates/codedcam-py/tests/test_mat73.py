@@ -35,7 +35,7 @@ def test_v73_reads_as_its_v5_twin(kind, compression):
 def test_hostile_v73_files_raise_cleanly(tmp_path):
     hostile = FIXTURES / "v73_hostile.mat"
     for var, message in [("wrong", "class uint8 but stores f64"), ("badlogical", "holds 7"),
-                         ("strange", ""), ("huge", "")]:
+                         ("strange", "of class unknown"), ("huge", "more than the limit")]:
         with pytest.raises(OSError, match=message):
             codedcam.load_array(hostile, var=var)
     with pytest.raises(OSError):
