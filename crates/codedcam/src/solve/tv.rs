@@ -610,9 +610,70 @@ pub(crate) mod kernels {
         }
     }
 
-    /// One Chambolle iteration over the frame, row by row: row `y + 1` of `u` is made (from the duals
-    /// before this iteration's update) just before the duals of row `y` are updated, so the frame is read
-    /// once. Returns `(Σ d², Σ |g|)`.
+    /// Step `y` of one Chambolle iteration on a `(h, w)` frame. `fresh` (the first iteration from zero
+    /// duals, where `u = f`): the duals of row `y` from `f`, `u` untouched. Otherwise: `u` row 0 first (at
+    /// `y = 0`), then row `y + 1` of `u` (from the duals before this iteration's update), then the duals of
+    /// row `y` from `u` rows `y` and `y + 1`. The `u` rows live in `us`, row `r` at offset `at(r)`. Adds
+    /// `d²` to `ea` and `|g|` to `ta`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn chambolle_step<const SIMD: bool>(
+        f: &[f32],
+        p0: &mut [f32],
+        p1: &mut [f32],
+        us: &mut [f32],
+        at: impl Fn(usize) -> usize,
+        (y, h, w): (usize, usize, usize),
+        weight: f32,
+        fresh: bool,
+        (ea, ta): (&mut [f64; LANES], &mut [f64; LANES]),
+    ) {
+        let (r, n) = (y * w, (y + 1) * w);
+        if fresh {
+            if y + 1 < h {
+                let (cur, dn) = (&f[r..n], &f[n..n + w]);
+                chambolle_p_row::<SIMD, true, true>(
+                    cur,
+                    dn,
+                    &mut p0[r..],
+                    &mut p1[r..],
+                    weight,
+                    ta,
+                );
+            } else {
+                let cur = &f[r..n];
+                chambolle_p_row::<SIMD, false, true>(
+                    cur,
+                    &[],
+                    &mut p0[r..],
+                    &mut p1[r..],
+                    weight,
+                    ta,
+                );
+            }
+            return;
+        }
+        if y == 0 {
+            let a = at(0);
+            chambolle_u_row::<SIMD, false>(f, p0, p1, &[], &mut us[a..a + w], ea);
+        }
+        if y + 1 < h {
+            let a = at(y + 1);
+            let up = &p0[r..n];
+            chambolle_u_row::<SIMD, true>(&f[n..], &p0[n..], &p1[n..], up, &mut us[a..a + w], ea);
+            let (c, d) = (at(y), at(y + 1));
+            let (cur, dn) = (&us[c..c + w], &us[d..d + w]);
+            chambolle_p_row::<SIMD, true, false>(cur, dn, &mut p0[r..], &mut p1[r..], weight, ta);
+        } else {
+            let c = at(y);
+            let cur = &us[c..c + w];
+            chambolle_p_row::<SIMD, false, false>(cur, &[], &mut p0[r..], &mut p1[r..], weight, ta);
+        }
+    }
+
+    /// One Chambolle iteration over the frame, row by row ([`chambolle_step`] for `y = 0, 1, …`): row
+    /// `y + 1` of `u` is made (from the duals before this iteration's update) just before the duals of row
+    /// `y` are updated, so the frame is read once. Returns `(Σ d², Σ |g|)`.
     #[inline(always)]
     fn chambolle_sweep_body<const SIMD: bool>(
         f: &[f32],
@@ -626,68 +687,10 @@ pub(crate) mod kernels {
         let h = u.len() / w;
         let mut ea = [0f64; LANES];
         let mut ta = [0f64; LANES];
-        if !update_u {
-            // The first iteration from zero duals: u = f, so the duals come from f (u is not touched);
-            // the duals are written, not read, and Σ d² is 0.
-            for y in 0..h {
-                let (r, n) = (y * w, (y + 1) * w);
-                if y + 1 < h {
-                    let (cur, dn) = (&f[r..n], &f[n..n + w]);
-                    chambolle_p_row::<SIMD, true, true>(
-                        cur,
-                        dn,
-                        &mut p0[r..],
-                        &mut p1[r..],
-                        weight,
-                        &mut ta,
-                    );
-                } else {
-                    let cur = &f[r..n];
-                    chambolle_p_row::<SIMD, false, true>(
-                        cur,
-                        &[],
-                        &mut p0[r..],
-                        &mut p1[r..],
-                        weight,
-                        &mut ta,
-                    );
-                }
-            }
-            return (0.0, lane_sum(&ta));
-        }
-        chambolle_u_row::<SIMD, false>(f, p0, p1, &[], &mut u[..w], &mut ea);
         for y in 0..h {
-            let r = y * w;
-            if y + 1 < h {
-                let n = r + w;
-                chambolle_u_row::<SIMD, true>(
-                    &f[n..],
-                    &p0[n..],
-                    &p1[n..],
-                    &p0[r..n],
-                    &mut u[n..n + w],
-                    &mut ea,
-                );
-                let (cur, dn) = u[r..r + 2 * w].split_at(w);
-                chambolle_p_row::<SIMD, true, false>(
-                    cur,
-                    dn,
-                    &mut p0[r..],
-                    &mut p1[r..],
-                    weight,
-                    &mut ta,
-                );
-            } else {
-                let cur = &u[r..r + w];
-                chambolle_p_row::<SIMD, false, false>(
-                    cur,
-                    &[],
-                    &mut p0[r..],
-                    &mut p1[r..],
-                    weight,
-                    &mut ta,
-                );
-            }
+            let dims = (y, h, w);
+            let acc = (&mut ea, &mut ta);
+            chambolle_step::<SIMD>(f, p0, p1, u, |r| r * w, dims, weight, !update_u, acc);
         }
         (lane_sum(&ea), lane_sum(&ta))
     }
@@ -847,82 +850,17 @@ pub(crate) mod kernels {
                 if y >= h {
                     continue;
                 }
-                let (r, n) = (y * w, (y + 1) * w);
-                if fresh && m == 0 {
-                    // From zero duals: u = f, so the duals come from f (as chambolle_sweep's first sweep).
-                    if y + 1 < h {
-                        let (cur, dn) = (&f[r..n], &f[n..n + w]);
-                        chambolle_p_row::<SIMD, true, true>(
-                            cur,
-                            dn,
-                            &mut p0[r..],
-                            &mut p1[r..],
-                            weight,
-                            &mut ta[m],
-                        );
-                    } else {
-                        let cur = &f[r..n];
-                        chambolle_p_row::<SIMD, false, true>(
-                            cur,
-                            &[],
-                            &mut p0[r..],
-                            &mut p1[r..],
-                            weight,
-                            &mut ta[m],
-                        );
-                    }
-                    continue;
-                }
                 // Iteration m's u rows: the output itself for the last one, two rows of `ring` otherwise
                 // (row y in slot y mod 2).
                 let last = m + 1 == k;
-                let slots: &mut [f32] = if last {
+                let us: &mut [f32] = if last {
                     &mut *u
                 } else {
                     &mut ring[2 * w * m..2 * w * (m + 1)]
                 };
                 let at = |row: usize| if last { row * w } else { (row % 2) * w };
-                if y == 0 {
-                    chambolle_u_row::<SIMD, false>(
-                        f,
-                        p0,
-                        p1,
-                        &[],
-                        &mut slots[at(0)..at(0) + w],
-                        &mut ea[m],
-                    );
-                }
-                if y + 1 < h {
-                    let a = at(y + 1);
-                    chambolle_u_row::<SIMD, true>(
-                        &f[n..],
-                        &p0[n..],
-                        &p1[n..],
-                        &p0[r..n],
-                        &mut slots[a..a + w],
-                        &mut ea[m],
-                    );
-                    let (c, d) = (at(y), at(y + 1));
-                    let (cur, dn) = (&slots[c..c + w], &slots[d..d + w]);
-                    chambolle_p_row::<SIMD, true, false>(
-                        cur,
-                        dn,
-                        &mut p0[r..],
-                        &mut p1[r..],
-                        weight,
-                        &mut ta[m],
-                    );
-                } else {
-                    let c = at(y);
-                    chambolle_p_row::<SIMD, false, false>(
-                        &slots[c..c + w],
-                        &[],
-                        &mut p0[r..],
-                        &mut p1[r..],
-                        weight,
-                        &mut ta[m],
-                    );
-                }
+                let acc = (&mut ea[m], &mut ta[m]);
+                chambolle_step::<SIMD>(f, p0, p1, us, at, (y, h, w), weight, fresh && m == 0, acc);
             }
         }
         for (m, e) in energies.iter_mut().enumerate() {
