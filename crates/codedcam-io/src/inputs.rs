@@ -117,7 +117,22 @@ fn parse_scene(spec: &str, channels: u128) -> Result<Option<SceneSpec>> {
 /// ```
 pub fn load_any_mask(path: impl AsRef<Path>, var: Option<&str>) -> Result<Mask> {
     let path = path.as_ref();
-    let raw = crate::load_array(path, var)?.to_f32(Scale::Raw);
+    let raw = crate::load_array(path, var)?;
+    // A 0/1 uint8 (or bool) mask is binary as it is: no f32 copy to classify.
+    let raw = match raw {
+        crate::Array::U8(m)
+            if m.ndim() == 3
+                && !m.is_empty()
+                && codedcam::video::first_where(m.view(), |v| v > 1).is_none() =>
+        {
+            let m = m
+                .into_dimensionality::<ndarray::Ix3>()
+                .expect("checked 3-D");
+            return Ok(Mask::Binary(m));
+        }
+        other => other,
+    };
+    let raw = raw.to_f32(Scale::Raw);
     if raw.ndim() != 3 {
         return Err(parameter(
             path,

@@ -211,12 +211,28 @@ pub fn write<T: Element, S: Data<Elem = T>, D: Dimension>(
     array: &ArrayBase<S, D>,
 ) -> Result<()> {
     let path = path.as_ref();
-    let bytes = to_bytes(array);
+    let header = header_bytes(array);
     atomic::write_file(path, |w| {
-        w.write_all(&bytes)
-            .map_err(|e| Error::io(path, "cannot write", e))
+        let fail = |e| Error::io(path, "cannot write", e);
+        w.write_all(&header).map_err(fail)?;
+        // The values in blocks of 64 KiB: no copy of the whole array.
+        let mut buf = Vec::with_capacity(WRITE_BLOCK * T::DTYPE.size());
+        let mut values = array.iter();
+        loop {
+            buf.clear();
+            for &v in values.by_ref().take(WRITE_BLOCK) {
+                v.push_le(&mut buf);
+            }
+            if buf.is_empty() {
+                return Ok(());
+            }
+            w.write_all(&buf).map_err(fail)?;
+        }
     })
 }
+
+/// Values per block written by [`write`].
+const WRITE_BLOCK: usize = 16 * 1024;
 
 /// Writes an [`Array`] as `.npy` in its own dtype (see [`write`]).
 ///
@@ -231,10 +247,9 @@ pub fn write_array(path: impl AsRef<Path>, array: &Array) -> Result<()> {
     each!(array, a => write(path, a))
 }
 
-/// The complete `.npy` file for an array, as `numpy.save` writes it.
-pub(crate) fn to_bytes<T: Element, S: Data<Elem = T>, D: Dimension>(
-    array: &ArrayBase<S, D>,
-) -> Vec<u8> {
+/// The header of the `.npy` file for an array (magic, version, length, dictionary, padding), as
+/// `numpy.save` writes it; the values follow it.
+fn header_bytes<T: Element, S: Data<Elem = T>, D: Dimension>(array: &ArrayBase<S, D>) -> Vec<u8> {
     let shape = array.shape();
     let shape_repr = match shape.len() {
         0 => "()".to_string(),
@@ -267,7 +282,7 @@ pub(crate) fn to_bytes<T: Element, S: Data<Elem = T>, D: Dimension>(
     };
     let pad = pad_for(len_bytes);
     let total_text = hlen + pad;
-    let mut out = Vec::with_capacity(8 + len_bytes + total_text + array.len() * T::DTYPE.size());
+    let mut out = Vec::with_capacity(8 + len_bytes + total_text);
     out.extend_from_slice(MAGIC);
     out.push(version);
     out.push(0);
@@ -279,9 +294,6 @@ pub(crate) fn to_bytes<T: Element, S: Data<Elem = T>, D: Dimension>(
     out.extend_from_slice(text.as_bytes());
     out.extend(std::iter::repeat_n(b' ', pad));
     out.push(b'\n');
-    for &v in array.iter() {
-        v.push_le(&mut out);
-    }
     out
 }
 

@@ -3,7 +3,7 @@
 
 use codedcam::sensing::CodedExposure;
 use codedcam::solve::{gap_tv, GapTvParams, IterationReport, TvDenoiser};
-use ndarray::{s, Array2, Array3, ArrayView2};
+use ndarray::{s, Array2, Array3, ArrayView2, ShapeBuilder};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
@@ -203,20 +203,51 @@ fn gap_tv_is_bitwise_identical_for_any_thread_count() {
     let (t, h, w) = (5, 24, 24);
     let op = CodedExposure::from_binary(&random_mask(t, h, w, 9)).unwrap();
     let y = op.apply(smooth_video(t, h, w).view()).unwrap();
-    let run = |threads| {
-        let p = GapTvParams {
-            iterations: 15,
-            threads: Some(threads),
-            ..GapTvParams::default()
+    // With the denoiser's duals reset at every call (one scratch per worker thread) and carried over (one
+    // per sub-frame), with and without an observer (whose residuals are summed in fixed bands).
+    for warm in [false, true] {
+        let run = |threads| {
+            let p = GapTvParams {
+                iterations: 15,
+                threads: Some(threads),
+                tv_warm_start: warm,
+                ..GapTvParams::default()
+            };
+            let residuals = Mutex::new(Vec::new());
+            let obs = |r: IterationReport| residuals.lock().unwrap().push(r.residual.to_bits());
+            let with = gap_tv::reconstruct(&op, y.view(), &p, Some(&obs))
+                .unwrap()
+                .0;
+            let without = gap_tv::reconstruct(&op, y.view(), &p, None).unwrap().0;
+            assert_eq!(with, without, "the observer changed the estimate");
+            (with.mapv(f32::to_bits), residuals.into_inner().unwrap())
         };
-        gap_tv::reconstruct(&op, y.view(), &p, None)
-            .unwrap()
-            .0
-            .mapv(f32::to_bits)
+        let one = run(1);
+        assert_eq!(one.1.len(), 15);
+        assert_eq!(one, run(2), "warm start {warm}");
+        assert_eq!(one, run(3), "warm start {warm}");
+        assert_eq!(one, run(4), "warm start {warm}");
+    }
+}
+
+#[test]
+fn gap_tv_into_a_strided_buffer_equals_the_contiguous_result() {
+    // The iterations run in a standard-layout output itself, and in a buffer of their own otherwise.
+    let (t, h, w) = (4, 20, 18);
+    let op = CodedExposure::from_binary(&random_mask(t, h, w, 3)).unwrap();
+    let y = op.apply(smooth_video(t, h, w).view()).unwrap();
+    let p = GapTvParams {
+        iterations: 8,
+        ..GapTvParams::default()
     };
-    let one = run(1);
-    assert_eq!(one, run(2));
-    assert_eq!(one, run(4));
+    let (want, _) = gap_tv::reconstruct(&op, y.view(), &p, None).unwrap();
+    let mut big = Array3::<f32>::from_elem((t, h, 2 * w), -7.0);
+    gap_tv::reconstruct_into(&op, y.view(), &p, None, big.slice_mut(s![.., .., ..;2])).unwrap();
+    assert_eq!(big.slice(s![.., .., ..;2]), want);
+    assert!(big.slice(s![.., .., 1..;2]).iter().all(|&v| v == -7.0));
+    let mut fortran = Array3::<f32>::zeros((t, h, w).f());
+    gap_tv::reconstruct_into(&op, y.view(), &p, None, fortran.view_mut()).unwrap();
+    assert_eq!(fortran, want);
 }
 
 #[test]

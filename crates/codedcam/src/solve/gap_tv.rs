@@ -226,7 +226,8 @@ pub fn reconstruct(
     Ok((out, info))
 }
 
-/// [`reconstruct`] into a caller-provided `(T, H, W)` buffer (overwritten).
+/// [`reconstruct`] into a caller-provided `(T, H, W)` buffer (overwritten; the iterations run in it when it
+/// is in standard layout, so after an error its contents are unspecified).
 ///
 /// ```
 /// use codedcam::sensing::CodedExposure;
@@ -286,10 +287,8 @@ fn gap_loop(
     let y = y.as_standard_layout();
     let t = mask.shape()[0];
     let (h, w) = op.image_dim();
-    let inv_r: Array2<f32> = op
-        .gram_diagonal()
-        .mapv(|r| if r == 0.0 { 1.0 } else { 1.0 / r });
-    let inv_r = inv_r.as_standard_layout().into_owned();
+    let gram = op.gram_diagonal().as_standard_layout().into_owned();
+    let inv_r: Array2<f32> = gram.mapv(|r| if r == 0.0 { 1.0 } else { 1.0 / r });
     let ynorm = y
         .iter()
         .map(|&v| (v as f64) * (v as f64))
@@ -297,20 +296,46 @@ fn gap_loop(
         .sqrt()
         .max(1e-30);
     // θ₀ = Φᵀ y. Every buffer is allocated here, once; the iterations allocate nothing.
-    let mut theta = Array3::<f32>::zeros((t, h, w));
+    // θ lives in `out` itself when it is in standard layout (no copy at the end), else in a buffer of its
+    // own.
+    let mut own = None;
+    let mut theta = if out.is_standard_layout() {
+        out.view_mut()
+    } else {
+        own.insert(Array3::<f32>::zeros((t, h, w))).view_mut()
+    };
     op.adjoint_into(y.view(), theta.view_mut())?;
     let mut x = Array3::<f32>::zeros((t, h, w));
     let mut b = Array2::<f32>::zeros((h, w));
     let mut ybar = Array2::<f32>::zeros((h, w));
     let mut projection =
-        crate::solve::pnp::Projection::new(mask.view(), y.view(), inv_r.view(), p.step);
-    let mut scratch: Vec<TvScratch> = (0..t)
+        crate::solve::pnp::Projection::new(mask.view(), y.view(), inv_r.view(), p.step)
+            .with_gram(gram.view());
+    // The denoiser's scratch: one per sub-frame when its duals carry over between iterations, else one per
+    // worker thread (the duals start from zero at every call, so any scratch gives the same frame; fewer
+    // buffers to fault in and to keep in cache).
+    let scratches = if p.tv_warm_start {
+        t
+    } else {
+        rayon::current_num_threads().clamp(1, t.max(1))
+    };
+    let scratch: Vec<std::sync::Mutex<TvScratch>> = (0..scratches)
         .map(|_| {
             let mut s = TvScratch::new(h, w);
             s.set_warm_start(p.tv_warm_start);
-            s
+            std::sync::Mutex::new(s)
         })
         .collect();
+    let scratch_for = |frame: usize| {
+        let i = if p.tv_warm_start {
+            frame
+        } else {
+            rayon::current_thread_index().unwrap_or(0) % scratches
+        };
+        // A worker runs one denoising at a time (the denoisers start no parallel work), so the lock is
+        // never contended; a poisoned lock only means another frame's denoising panicked.
+        scratch[i].lock().unwrap_or_else(|e| e.into_inner())
+    };
     for it in 0..p.iterations {
         // b = Φθ, ȳ and e, x = θ + λ Φᵀ e in one pass; with an observer, also ‖y − Φx‖² of the projected
         // estimate (reported before the denoiser).
@@ -329,10 +354,13 @@ fn gap_loop(
         x.axis_iter(Axis(0))
             .into_par_iter()
             .zip(theta.axis_iter_mut(Axis(0)).into_par_iter())
-            .zip(scratch.par_iter_mut())
-            .try_for_each(|((xf, tf), s)| match denoiser {
-                TvDenoiser::Clipping => denoise_clipping(xf, weight, tv_iter, tf, s),
-                TvDenoiser::Chambolle => denoise_chambolle(xf, weight, tv_iter, tf, s),
+            .enumerate()
+            .try_for_each(|(k, (xf, tf))| {
+                let s = &mut *scratch_for(k);
+                match denoiser {
+                    TvDenoiser::Clipping => denoise_clipping(xf, weight, tv_iter, tf, s),
+                    TvDenoiser::Chambolle => denoise_chambolle(xf, weight, tv_iter, tf, s),
+                }
             })?;
         if let Some(obs) = observer {
             obs(IterationReport {
@@ -347,7 +375,10 @@ fn gap_loop(
     let r: f64 = Zip::from(&y)
         .and(&b)
         .fold(0f64, |a, &yv, &bv| a + ((yv - bv) as f64).powi(2));
-    out.assign(&theta);
+    // (The view of θ ends here; `own` holds it when `out` could not.)
+    if let Some(theta) = own {
+        out.assign(&theta);
+    }
     Ok(GapTvInfo {
         iterations: p.iterations,
         residual: r.sqrt() / ynorm,

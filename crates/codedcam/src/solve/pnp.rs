@@ -339,7 +339,8 @@ pub fn reconstruct(
 
 /// GAP's projection step, fused into one pass over the image in row bands (in parallel):
 /// `b = Φθ`; accelerated: `ȳ ← ȳ + (y − b)` and the target is `ȳ`, else `y`; `e = (target − b) ⊘ R`;
-/// `x = θ + λ S_t ⊙ e` for every sub-frame; optionally `Σ (y − Φx)²`. Shared by GAP-TV, plug-and-play GAP
+/// `x = θ + λ S_t ⊙ e` for every sub-frame; optionally `Σ (y − Φx)²`, from `Φx = b + λ R ⊙ e` (which
+/// needs [`Projection::with_gram`], and costs no second pass over the mask). Shared by GAP-TV, plug-and-play GAP
 /// and ADMM (whose step is the plain one from `θ + b`). Each pixel's arithmetic is that of the unfused
 /// loops, in the same order; the bands are fixed by the image width alone, so the result (and the summed
 /// residual) is the same for any number of threads.
@@ -347,6 +348,7 @@ pub(crate) struct Projection<'a> {
     mask: ArrayView3<'a, f32>,
     y: ArrayView2<'a, f32>,
     inv_r: ArrayView2<'a, f32>,
+    gram: Option<ArrayView2<'a, f32>>,
     step: f32,
     rows: usize,
     partial: Vec<f64>,
@@ -370,14 +372,24 @@ impl<'a> Projection<'a> {
             mask,
             y,
             inv_r,
+            gram: None,
             step,
             rows: (BAND_PIXELS / w).max(1),
             partial: Vec::new(),
         }
     }
 
+    /// The same step, also able to give `Σ (y − Φx)²` (`residual` in [`Projection::run`]): `r = R`, the
+    /// diagonal of `ΦΦᵀ` (standard layout).
+    pub(crate) fn with_gram(mut self, r: ArrayView2<'a, f32>) -> Self {
+        debug_assert!(r.is_standard_layout() && r.dim() == self.y.dim());
+        self.gram = Some(r);
+        self
+    }
+
     /// Runs the step from `theta` into `x`, with `ybar` (updated when `accelerated`) and `b` as (H, W)
-    /// scratch, all in standard layout. Returns `Σ (y − Φx)²` when `residual` is set, else 0.
+    /// scratch, all in standard layout. Returns `Σ (y − Φx)²` when `residual` is set (which needs
+    /// [`Projection::with_gram`]), else 0.
     pub(crate) fn run(
         &mut self,
         theta: ArrayView3<'_, f32>,
@@ -390,18 +402,26 @@ impl<'a> Projection<'a> {
         debug_assert!(theta.is_standard_layout() && x.is_standard_layout());
         let (rows, step) = (self.rows, self.step);
         let simd = crate::solve::tv::kernels::simd();
+        let gram = match (residual, self.gram) {
+            (true, Some(g)) => g,
+            (true, None) => panic!("Projection::run: the residual needs with_gram"),
+            // Not read: an empty band of it for every band.
+            (false, _) => self.inv_r,
+        };
         x.axis_chunks_iter_mut(Axis(1), rows)
             .into_par_iter()
             .zip(theta.axis_chunks_iter(Axis(1), rows).into_par_iter())
             .zip(self.mask.axis_chunks_iter(Axis(1), rows).into_par_iter())
             .zip(self.y.axis_chunks_iter(Axis(0), rows).into_par_iter())
             .zip(self.inv_r.axis_chunks_iter(Axis(0), rows).into_par_iter())
+            .zip(gram.axis_chunks_iter(Axis(0), rows).into_par_iter())
             .zip(ybar.axis_chunks_iter_mut(Axis(0), rows).into_par_iter())
             .zip(b.axis_chunks_iter_mut(Axis(0), rows).into_par_iter())
-            .map(|((((((mut x, th), s), y), ir), mut ybar), mut b)| {
+            .map(|(((((((mut x, th), s), y), ir), r), mut ybar), mut b)| {
                 let band = Band {
                     y: y.to_slice().expect("standard layout"),
                     inv_r: ir.to_slice().expect("standard layout"),
+                    r: r.to_slice().expect("standard layout"),
                     ybar: ybar.as_slice_mut().expect("standard layout"),
                     b: b.as_slice_mut().expect("standard layout"),
                 };
@@ -425,6 +445,8 @@ fn plane<'v>(a: ArrayView3<'v, f32>, t: usize, n: usize) -> &'v [f32] {
 struct Band<'b> {
     y: &'b [f32],
     inv_r: &'b [f32],
+    /// `R`, read only for the residual.
+    r: &'b [f32],
     ybar: &'b mut [f32],
     b: &'b mut [f32],
 }
@@ -474,7 +496,13 @@ impl Band<'_> {
         accelerated: bool,
         residual: bool,
     ) -> f64 {
-        let Band { y, inv_r, ybar, b } = self;
+        let Band {
+            y,
+            inv_r,
+            r,
+            ybar,
+            b,
+        } = self;
         let n = b.len();
         let plane = |a, t| plane(a, t, n);
         let (y, inv_r, ybar) = (&y[..n], &inv_r[..n], &mut ybar[..n]);
@@ -486,16 +514,36 @@ impl Band<'_> {
                 b[k] += s[k] * th[k];
             }
         }
-        // e = (target − b) ⊘ R, into b.
-        if accelerated {
-            for k in 0..n {
-                let bv = b[k];
-                ybar[k] += y[k] - bv;
-                b[k] = (ybar[k] - bv) * inv_r[k];
+        // e = (target − b) ⊘ R, into b; with the residual, Σ (y − Φx)² with Φx = b + λ R ⊙ e (Φ S_t ⊙ e
+        // summed over t is R ⊙ e).
+        let mut sum = 0f64;
+        match (accelerated, residual) {
+            (true, false) => {
+                for k in 0..n {
+                    let bv = b[k];
+                    ybar[k] += y[k] - bv;
+                    b[k] = (ybar[k] - bv) * inv_r[k];
+                }
             }
-        } else {
-            for k in 0..n {
-                b[k] = (y[k] - b[k]) * inv_r[k];
+            (false, false) => {
+                for k in 0..n {
+                    b[k] = (y[k] - b[k]) * inv_r[k];
+                }
+            }
+            (acc, true) => {
+                let r = &r[..n];
+                for k in 0..n {
+                    let bv = b[k];
+                    let target = if acc {
+                        ybar[k] += y[k] - bv;
+                        ybar[k]
+                    } else {
+                        y[k]
+                    };
+                    let e = (target - bv) * inv_r[k];
+                    b[k] = e;
+                    sum += ((y[k] - (bv + step * r[k] * e)) as f64).powi(2);
+                }
             }
         }
         // x = θ + λ S ⊙ e.
@@ -510,25 +558,90 @@ impl Band<'_> {
                 xt[k] = th[k] + step * s[k] * b[k];
             }
         }
-        if !residual {
-            return 0.0;
-        }
-        // Σ (y − Φx)², b as scratch for Φx.
-        b.fill(0.0);
-        for t in 0..mask.shape()[0] {
-            let s = plane(mask.view(), t);
-            let xt = x
-                .index_axis(Axis(0), t)
-                .to_slice()
-                .expect("standard layout");
-            let xt = &xt[..n];
-            for k in 0..n {
-                b[k] += s[k] * xt[k];
+        sum
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A real-valued mask with never-open pixels (R = 0), of width 37 so that bands end inside rows' tails.
+    fn case(t: usize, h: usize, w: usize) -> (CodedExposure, Array2<f32>, Array3<f32>) {
+        let hash =
+            |k: usize| ((k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32 / 16_777_216.0;
+        let mask = Array3::from_shape_fn((t, h, w), |(f, y, x)| {
+            if (y * w + x) % 11 == 3 {
+                0.0
+            } else {
+                let v = hash(f * h * w + y * w + x);
+                if v < 0.4 {
+                    0.0
+                } else {
+                    v
+                }
+            }
+        });
+        let op = CodedExposure::new(mask).unwrap();
+        let y = Array2::from_shape_fn((h, w), |(i, j)| hash(7 + i * w + j) * 2.0);
+        let theta = Array3::from_shape_fn((t, h, w), |(f, i, j)| hash(99 + f * h * w + i * w + j));
+        (op, y, theta)
+    }
+
+    #[test]
+    fn projection_residual_is_that_of_the_projected_estimate() {
+        let (t, h, w) = (4, 90, 37);
+        let (op, y, theta) = case(t, h, w);
+        let gram = op.gram_diagonal().to_owned();
+        assert!(
+            gram.iter().any(|&r| r == 0.0),
+            "the case needs never-open pixels"
+        );
+        let inv_r = gram.mapv(|r| if r == 0.0 { 1.0 } else { 1.0 / r });
+        let mask = op.mask().to_owned();
+        for (step, accelerated) in [(1.0, false), (0.7, false), (1.0, true), (0.5, true)] {
+            let mut proj =
+                Projection::new(mask.view(), y.view(), inv_r.view(), step).with_gram(gram.view());
+            let mut ybar = y.to_owned();
+            let mut b = Array2::zeros((h, w));
+            let mut x = Array3::zeros((t, h, w));
+            let got = proj.run(theta.view(), &mut ybar, &mut b, &mut x, accelerated, true);
+            // The same step without the residual gives bitwise the same x.
+            let (mut ybar2, mut b2, mut x2) = (
+                y.to_owned(),
+                Array2::zeros((h, w)),
+                Array3::zeros((t, h, w)),
+            );
+            assert_eq!(
+                proj.run(
+                    theta.view(),
+                    &mut ybar2,
+                    &mut b2,
+                    &mut x2,
+                    accelerated,
+                    false
+                ),
+                0.0
+            );
+            assert_eq!(x.mapv(f32::to_bits), x2.mapv(f32::to_bits));
+            assert_eq!(ybar.mapv(f32::to_bits), ybar2.mapv(f32::to_bits));
+            // Against Σ (y − Φx)² computed from x directly, in f64.
+            let phi_x = op.apply(x.view()).unwrap();
+            let want: f64 = Zip::from(&y)
+                .and(&phi_x)
+                .fold(0.0, |a, &yv, &p| a + (yv as f64 - p as f64).powi(2));
+            let scale: f64 = y.iter().map(|&v| (v as f64).powi(2)).sum();
+            assert!(
+                (got - want).abs() <= 1e-9 * scale + 1e-6 * want,
+                "step {step}, accelerated {accelerated}: {got} vs {want}"
+            );
+            // A step below 1 or the accelerated target leaves a residual far above rounding.
+            if step < 1.0 || accelerated {
+                assert!(
+                    want > 1e-4 * scale,
+                    "step {step}: the case does not test the residual"
+                );
             }
         }
-        y.iter()
-            .zip(b.iter())
-            .map(|(&yv, &bv)| ((yv - bv) as f64).powi(2))
-            .sum()
     }
 }

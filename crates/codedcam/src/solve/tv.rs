@@ -4,7 +4,9 @@
 //!   dual variables for the horizontal and vertical forward differences, step `1/α` with `α = 5`, clipped to
 //!   `±w/2`, the two directions averaged (an anisotropic heuristic);
 //! * [`denoise_chambolle`]: Chambolle's projection algorithm as in scikit-image's `denoise_tv_chambolle`
-//!   (isotropic, `τ = 1/4`, stopping on the relative change of the energy, threshold `2e-4`).
+//!   (isotropic, `τ = 1/4`, stopping on the relative change of the energy, threshold `2e-4`); its dual update
+//!   `p ← (p − τ g) / (1 + τ|g|/w)` is computed as `(p − τ g) · 1/(1 + (τ/w)|g|)`, one division per pixel
+//!   instead of three (the same map, rounded differently: within a few units in the last place).
 //!
 //! Both start their dual variables at zero on every call, as the references do. The working memory is a
 //! [`TvScratch`] the caller keeps, so repeated calls do not allocate.
@@ -382,6 +384,14 @@ pub(crate) mod kernels {
     /// The step of Chambolle's projection in 2D.
     pub(crate) const TAU: f32 = 0.25;
 
+    /// `τ / weight`, the factor of `|g|` in the denominator of Chambolle's dual update
+    /// `p ← (p − τ g) · 1/(1 + (τ/weight)|g|)`: one division per pixel instead of scikit-image's three
+    /// (`(p − τ g) / (1 + τ|g|/weight)`), which differs from it only by rounding.
+    #[inline(always)]
+    pub(crate) fn dual_scale(weight: f32) -> f32 {
+        TAU / weight
+    }
+
     /// Whether the AVX2 + FMA build runs (detected once).
     pub(crate) fn simd() -> bool {
         static SIMD: OnceLock<bool> = OnceLock::new();
@@ -449,6 +459,7 @@ pub(crate) mod kernels {
         let w = u.len();
         let (p0, p1) = (&mut p0[..w], &mut p1[..w]);
         let u_dn = if DOWN { &u_dn[..w] } else { u_dn };
+        let c = dual_scale(weight);
         #[allow(unused_mut)]
         let mut x = 0;
         #[cfg(target_arch = "x86_64")]
@@ -462,10 +473,10 @@ pub(crate) mod kernels {
                 let g1 = if k + 1 < w { u[k + 1] - u[k] } else { 0.0 };
                 let g0 = if DOWN { u_dn[k] - u[k] } else { 0.0 };
                 let nrm = (g0 * g0 + g1 * g1).sqrt();
-                let den = 1.0 + nrm * TAU / weight;
+                let r = 1.0 / (1.0 + nrm * c);
                 let (pa, pb) = if FRESH { (0.0, 0.0) } else { (p0[k], p1[k]) };
-                p0[k] = (pa - TAU * g0) / den;
-                p1[k] = (pb - TAU * g1) / den;
+                p0[k] = (pa - TAU * g0) * r;
+                p1[k] = (pb - TAU * g1) * r;
                 *a += nrm as f64;
             }
             x += LANES;
@@ -476,7 +487,7 @@ pub(crate) mod kernels {
     /// same order, on the same lanes as the scalar loops (no FMA contraction), so bitwise the same results.
     #[cfg(target_arch = "x86_64")]
     mod avx2 {
-        use super::{LANES, TAU};
+        use super::{dual_scale, LANES, TAU};
         use std::arch::x86_64::*;
 
         /// The chunks `x = 0, 8, …` (while `x + 8 ≤ w`) of [`super::chambolle_u_row`]; returns the first
@@ -568,7 +579,7 @@ pub(crate) mod kernels {
             unsafe {
                 let one = _mm256_set1_ps(1.0);
                 let tau = _mm256_set1_ps(TAU);
-                let wv = _mm256_set1_ps(weight);
+                let cv = _mm256_set1_ps(dual_scale(weight));
                 let mut lo = _mm256_loadu_pd(acc.as_ptr());
                 let mut hi = _mm256_loadu_pd(acc.as_ptr().add(4));
                 while x + LANES <= w {
@@ -586,7 +597,7 @@ pub(crate) mod kernels {
                     };
                     let nrm =
                         _mm256_sqrt_ps(_mm256_add_ps(_mm256_mul_ps(g0, g0), _mm256_mul_ps(g1, g1)));
-                    let den = _mm256_add_ps(one, _mm256_div_ps(_mm256_mul_ps(nrm, tau), wv));
+                    let r = _mm256_div_ps(one, _mm256_add_ps(one, _mm256_mul_ps(nrm, cv)));
                     let (a, b) = if FRESH {
                         (_mm256_setzero_ps(), _mm256_setzero_ps())
                     } else {
@@ -595,8 +606,8 @@ pub(crate) mod kernels {
                             _mm256_loadu_ps(p1.as_ptr().add(x)),
                         )
                     };
-                    let a = _mm256_div_ps(_mm256_sub_ps(a, _mm256_mul_ps(tau, g0)), den);
-                    let b = _mm256_div_ps(_mm256_sub_ps(b, _mm256_mul_ps(tau, g1)), den);
+                    let a = _mm256_mul_ps(_mm256_sub_ps(a, _mm256_mul_ps(tau, g0)), r);
+                    let b = _mm256_mul_ps(_mm256_sub_ps(b, _mm256_mul_ps(tau, g1)), r);
                     _mm256_storeu_ps(p0.as_mut_ptr().add(x), a);
                     _mm256_storeu_ps(p1.as_mut_ptr().add(x), b);
                     lo = _mm256_add_pd(lo, _mm256_cvtps_pd(_mm256_castps256_ps128(nrm)));
@@ -1064,9 +1075,9 @@ mod tests {
                 let g0 = if y + 1 < h { u[k + w] - u[k] } else { 0.0 };
                 let g1 = if x + 1 < w { u[k + 1] - u[k] } else { 0.0 };
                 let nrm = (g0 * g0 + g1 * g1).sqrt();
-                let den = 1.0 + nrm * 0.25 / weight;
-                p0[k] = (p0[k] - 0.25 * g0) / den;
-                p1[k] = (p1[k] - 0.25 * g1) / den;
+                let r = 1.0 / (1.0 + nrm * (0.25 / weight));
+                p0[k] = (p0[k] - 0.25 * g0) * r;
+                p1[k] = (p1[k] - 0.25 * g1) * r;
             }
         }
     }
