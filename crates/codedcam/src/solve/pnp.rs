@@ -405,7 +405,7 @@ impl<'a> Projection<'a> {
         let gram = match (residual, self.gram) {
             (true, Some(g)) => g,
             (true, None) => panic!("Projection::run: the residual needs with_gram"),
-            // Not read: an empty band of it for every band.
+            // Not read: any (H, W) array serves as the bands' `r`.
             (false, _) => self.inv_r,
         };
         x.axis_chunks_iter_mut(Axis(1), rows)
@@ -514,8 +514,8 @@ impl Band<'_> {
                 b[k] += s[k] * th[k];
             }
         }
-        // e = (target − b) ⊘ R, into b; with the residual, Σ (y − Φx)² with Φx = b + λ R ⊙ e (Φ S_t ⊙ e
-        // summed over t is R ⊙ e).
+        // e = (target − b) ⊘ R, into b; with the residual, Σ (y − Φx)² with Φx = b + λ R ⊙ e (Φ of the
+        // frames S_t ⊙ e is Σ_t S_t² ⊙ e = R ⊙ e).
         let mut sum = 0f64;
         match (accelerated, residual) {
             (true, false) => {
