@@ -287,7 +287,8 @@ fn gap_loop(
     let y = y.as_standard_layout();
     let t = mask.shape()[0];
     let (h, w) = op.image_dim();
-    let gram = op.gram_diagonal().as_standard_layout().into_owned();
+    let gram = op.gram_diagonal();
+    let gram = gram.as_standard_layout();
     let inv_r: Array2<f32> = gram.mapv(|r| if r == 0.0 { 1.0 } else { 1.0 / r });
     let ynorm = y
         .iter()

@@ -465,7 +465,7 @@ pub(crate) mod kernels {
         #[cfg(target_arch = "x86_64")]
         if SIMD {
             // SAFETY: `SIMD` is set only in the build that runs on processors with AVX2 and FMA.
-            x = unsafe { avx2::chambolle_p_chunks::<DOWN, FRESH>(u, u_dn, p0, p1, weight, acc) };
+            x = unsafe { avx2::chambolle_p_chunks::<DOWN, FRESH>(u, u_dn, p0, p1, c, acc) };
         }
         while x < w {
             for (j, a) in acc.iter_mut().enumerate().take(w - x) {
@@ -487,7 +487,7 @@ pub(crate) mod kernels {
     /// same order, on the same lanes as the scalar loops (no FMA contraction), so bitwise the same results.
     #[cfg(target_arch = "x86_64")]
     mod avx2 {
-        use super::{dual_scale, LANES, TAU};
+        use super::{LANES, TAU};
         use std::arch::x86_64::*;
 
         /// The chunks `x = 0, 8, …` (while `x + 8 ≤ w`) of [`super::chambolle_u_row`]; returns the first
@@ -551,7 +551,8 @@ pub(crate) mod kernels {
 
         /// The chunks `x = 0, 8, …` (while `x + 8 ≤ w`) of [`super::chambolle_p_row`]; returns the first
         /// `x` not done. In a chunk that ends the row, the right neighbour of the last pixel is itself
-        /// (`u − u = +0.0`, the scalar loop's zero difference there).
+        /// (`u − u = +0.0`, the scalar loop's zero difference there). `c` is [`super::dual_scale`] of the
+        /// weight.
         ///
         /// # Safety
         ///
@@ -563,7 +564,7 @@ pub(crate) mod kernels {
             u_dn: &[f32],
             p0: &mut [f32],
             p1: &mut [f32],
-            weight: f32,
+            c: f32,
             acc: &mut [f64; LANES],
         ) -> usize {
             let w = u.len();
@@ -579,7 +580,7 @@ pub(crate) mod kernels {
             unsafe {
                 let one = _mm256_set1_ps(1.0);
                 let tau = _mm256_set1_ps(TAU);
-                let cv = _mm256_set1_ps(dual_scale(weight));
+                let cv = _mm256_set1_ps(c);
                 let mut lo = _mm256_loadu_pd(acc.as_ptr());
                 let mut hi = _mm256_loadu_pd(acc.as_ptr().add(4));
                 while x + LANES <= w {
