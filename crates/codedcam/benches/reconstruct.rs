@@ -98,7 +98,7 @@ fn main() {
         case.patch,
         case.bump,
         case.params.stride,
-        case.params.sparsity,
+        case.params.rule.max_atoms().unwrap_or(0),
         info.sensing
     );
     println!(

@@ -5,7 +5,7 @@ use codedcam::cpu::Kernel;
 use codedcam::dict::Dictionary;
 use codedcam::sensing::CodedExposure;
 use codedcam::solve::patch_sparse::{reconstruct, reconstruct_atoms_into, reconstruct_into};
-use codedcam::solve::{PatchSparseParams, Progress, SensingPath, Tolerance};
+use codedcam::solve::{PatchSparseParams, Progress, SensingPath, StopRule, Tolerance};
 use codedcam::Error;
 use ndarray::{Array1, Array2, Array3};
 use rand::{Rng, SeedableRng};
@@ -75,8 +75,10 @@ fn max_abs_diff(a: &Array3<f32>, b: &Array3<f32>) -> f32 {
 
 fn exact_params(stride: usize) -> PatchSparseParams {
     PatchSparseParams {
-        sparsity: 10,
-        tolerance: Tolerance::Relative(1e-5),
+        rule: StopRule::Error {
+            tolerance: Tolerance::Relative(1e-5),
+            max_atoms: Some(10),
+        },
         stride,
         ..PatchSparseParams::default()
     }
@@ -187,12 +189,13 @@ fn reference(
                 .map(|k| (0..n).map(|j| a[j][k] * a[j][k]).sum::<f64>().sqrt())
                 .collect();
             let ynorm2: f64 = yv.iter().map(|v| v * v).sum();
-            let eps = p.tolerance.epsilon(ynorm2);
+            let eps = p.rule.residual_sq_bound(ynorm2).unwrap_or(0.0);
+            let cap = p.rule.max_atoms().unwrap_or(n).min(255);
             let mut sel: Vec<usize> = Vec::new();
             let mut coef: Vec<f64> = Vec::new();
             let mut r = yv.clone();
             let mut rn = ynorm2;
-            while sel.len() < p.sparsity && rn > eps && rn > 0.0 {
+            while sel.len() < cap && rn > eps && rn > 0.0 {
                 let mut best = (0f64, usize::MAX);
                 for k in 0..kk {
                     if sel.contains(&k) || nu[k] * nu[k] <= 1e-10 {
@@ -280,8 +283,10 @@ fn check_against_reference(mask: Array3<f32>, expect_table: bool) {
         .apply(video.view())
         .unwrap();
     let p = PatchSparseParams {
-        sparsity: 4,
-        tolerance: Tolerance::Relative(0.05),
+        rule: StopRule::Error {
+            tolerance: Tolerance::Relative(0.05),
+            max_atoms: Some(4),
+        },
         stride: 2,
         ..PatchSparseParams::default()
     };
@@ -467,7 +472,7 @@ fn errors_name_what_disagrees() {
     }
     // Sparsity 0.
     let ps = PatchSparseParams {
-        sparsity: 0,
+        rule: StopRule::Sparsity(0),
         ..p.clone()
     };
     assert!(matches!(

@@ -124,11 +124,12 @@ fn check_tiles_with(
 }
 
 fn params(stride: usize) -> PatchSparseParams {
-    PatchSparseParams {
+    codedcam::solve::OmpSettings {
         sparsity: 6,
         stride,
-        ..PatchSparseParams::default()
+        ..Default::default()
     }
+    .params()
 }
 
 #[test]

@@ -152,6 +152,45 @@ fn batch_omp_matches_cholesky_omp_error_mode() {
     }
 }
 
+/// A relative tolerance `ρ` stops each signal exactly where the absolute tolerance `ρ·‖x‖` of that signal does.
+#[test]
+fn relative_tolerance_is_the_absolute_one_scaled_by_each_signal() {
+    let atoms = random_atoms(80, 32, 6);
+    // Signals of very different norms, so that one absolute tolerance could not fit them all.
+    let mut x = random_signals(&atoms, 120, 7);
+    for (i, mut row) in x.outer_iter_mut().enumerate() {
+        row.mapv_inplace(|v| v * (0.01 + (i % 7) as f32 * 3.0));
+    }
+    let rho = 0.3f32;
+    let params = OmpParams::relative(rho, Some(12));
+    let res = compare(&atoms, &x, &params);
+    let mut seen_tol = 0;
+    for (i, (idx, stop)) in res.iter().enumerate() {
+        let xi = x.row(i).to_owned();
+        let norm = (xi.iter().map(|&v| v as f64 * v as f64).sum::<f64>()).sqrt();
+        let abs = omp_cholesky(
+            atoms.view(),
+            xi.view(),
+            &OmpParams::error((rho as f64 * norm) as f32, Some(12)),
+        )
+        .unwrap();
+        assert_eq!(&abs.indices, idx, "signal {i}");
+        if *stop == StopReason::Tolerance {
+            seen_tol += 1;
+            let e = residual_sq(&atoms, &xi, &abs.indices, &abs.coefs);
+            assert!(
+                e <= (rho as f64 * norm).powi(2) * (1.0 + 1e-4),
+                "signal {i}"
+            );
+        }
+    }
+    assert!(seen_tol > 30, "the tolerance stopped {seen_tol} signals");
+    assert!(OmpParams::relative(f32::NAN, None)
+        .validate(80, 32)
+        .is_err());
+    assert!(OmpParams::relative(-0.1, None).validate(80, 32).is_err());
+}
+
 #[test]
 fn error_mode_zero_atoms_when_signal_already_small() {
     let atoms = random_atoms(10, 8, 5);

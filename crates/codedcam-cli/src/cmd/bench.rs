@@ -163,7 +163,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 case.patch,
                 case.bump,
                 case.params.stride,
-                case.params.sparsity,
+                case.params.rule.max_atoms().unwrap_or(0),
                 info.sensing,
                 info.kernel
             )?;

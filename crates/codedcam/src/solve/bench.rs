@@ -51,7 +51,7 @@ impl BenchCase {
     /// The target case: 450×300, T = 36, K = 10 000, M = 7, stride 1, sparsity cap 10, bump 4.
     ///
     /// ```
-    /// assert_eq!(codedcam::solve::bench::BenchCase::paper().params.sparsity, 10);
+    /// assert_eq!(codedcam::solve::bench::BenchCase::paper().params.rule.max_atoms(), Some(10));
     /// ```
     pub fn paper() -> Self {
         BenchCase {
@@ -63,7 +63,7 @@ impl BenchCase {
             bump: 4,
             seed: 1,
             params: PatchSparseParams {
-                tolerance: patch_sparse::Tolerance::Absolute(0.0),
+                rule: patch_sparse::StopRule::Sparsity(10),
                 ..PatchSparseParams::default()
             },
         }

@@ -21,6 +21,6 @@ pub mod tv;
 
 pub use gap_tv::{GapTvInfo, GapTvParams, IterationReport, TvDenoiser};
 pub use patch_sparse::{
-    NeverOpen, OmpSettings, PatchSparseInfo, PatchSparseParams, Progress, SensingPath, Tolerance,
-    ValidPatchSparseParams,
+    NeverOpen, OmpSettings, PatchSparseInfo, PatchSparseParams, Progress, SensingPath, StopRule,
+    Tolerance, ValidPatchSparseParams,
 };

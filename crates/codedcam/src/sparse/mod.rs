@@ -9,7 +9,11 @@
 //! a `(P, n)` matrix. Both usual stopping modes (Rubinstein et al. 2008) are available through [`OmpParams`]:
 //!
 //! * sparsity-limited: stop when `|I| = T0`;
-//! * error-limited: stop when the squared residual norm `e ≤ ε²`, or at `max_atoms`.
+//! * error-limited: stop when the squared residual norm `e ≤ ε²`, or at `max_atoms`; `ε` is absolute or
+//!   relative to the signal's norm ([`Tolerance`]).
+//!
+//! [`StopRule`] and [`Tolerance`] are also the stopping rule of the paper's per-patch OMP
+//! ([`crate::solve::patch_sparse`]).
 //!
 //! In both modes a step also stops when the next atom is linearly dependent on the selected ones
 //! (`G_kk − wᵀw ≤ gram_tolerance`, default `1e-12`, evaluated in `f64`), and when every correlation with the
@@ -57,25 +61,111 @@ fn coding_block(k: usize) -> usize {
     }
 }
 
-/// When a pursuit stops.
+/// A bound on the residual `r = x − D_I γ` of a pursuit, which stops as soon as the residual is within it.
+///
+/// Both variants bound the Euclidean norm (not its square): `Relative(ρ)` stops at `‖r‖ ≤ ρ·‖x‖`,
+/// `Absolute(ε)` at `‖r‖ ≤ ε` in the units of the signal. The paper's `ε` of Eq. 3, a bound on the squared
+/// norm, is `Absolute(ε.sqrt())`.
 ///
 /// ```
-/// use codedcam::sparse::StopRule;
-/// let r = StopRule::Error { epsilon: 0.1, max_atoms: Some(10) };
-/// assert_ne!(r, StopRule::Sparsity(4));
+/// use codedcam::sparse::Tolerance;
+/// assert_eq!(Tolerance::Relative(0.5).residual_sq_bound(4.0), 1.0);
+/// assert_eq!(Tolerance::Absolute(0.5).residual_sq_bound(4.0), 0.25);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tolerance {
+    /// Stop when `‖r‖ ≤ ρ·‖x‖`, `ρ` finite and non-negative.
+    Relative(f32),
+    /// Stop when `‖r‖ ≤ ε`, `ε` finite and non-negative, in the units of the signal.
+    Absolute(f32),
+}
+
+impl Tolerance {
+    /// The bound on the squared residual norm for a signal whose squared norm is `signal_norm_sq`.
+    ///
+    /// ```
+    /// assert_eq!(codedcam::sparse::Tolerance::Relative(0.5).residual_sq_bound(8.0), 2.0);
+    /// ```
+    pub fn residual_sq_bound(&self, signal_norm_sq: f64) -> f64 {
+        match *self {
+            Tolerance::Relative(r) => (r as f64) * (r as f64) * signal_norm_sq,
+            Tolerance::Absolute(e) => (e as f64) * (e as f64),
+        }
+    }
+
+    /// Checks that the bound is finite and non-negative (`tolerance` is the parameter's name in errors).
+    ///
+    /// ```
+    /// use codedcam::sparse::Tolerance;
+    /// assert!(Tolerance::Relative(0.1).validate().is_ok());
+    /// assert!(Tolerance::Absolute(-1.0).validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<()> {
+        let (Tolerance::Relative(v) | Tolerance::Absolute(v)) = *self;
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(Error::param(
+                "tolerance",
+                format!("must be finite and non-negative, got {self:?}"),
+            ))
+        }
+    }
+}
+
+/// When a pursuit stops: the one stopping rule of every OMP in codedcam (the generic pursuits of this module and
+/// the paper's per-patch OMP of [`crate::solve::patch_sparse`]).
+///
+/// ```
+/// use codedcam::sparse::{StopRule, Tolerance};
+/// let r = StopRule::Error { tolerance: Tolerance::Relative(1e-3), max_atoms: Some(10) };
+/// assert_eq!(r.max_atoms(), Some(10));
+/// assert_eq!(StopRule::Sparsity(4).max_atoms(), Some(4));
+/// assert_eq!(StopRule::Sparsity(4).residual_sq_bound(9.0), None);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StopRule {
-    /// Sparsity-limited: select exactly `T0` atoms (fewer only if the signal is exhausted first).
+    /// Sparsity-limited: select exactly `T0` atoms (fewer only if the signal is exhausted first); the residual
+    /// is not tested.
     Sparsity(usize),
-    /// Error-limited: stop as soon as the residual's Euclidean norm is at most `epsilon`, or at `max_atoms`
-    /// selected atoms (`None`: `min(K, n)`).
+    /// Error-limited: stop as soon as the residual is within `tolerance`, or at `max_atoms` selected atoms
+    /// (`None`: as many as can be independent, `min(K, n)`).
     Error {
-        /// Target residual norm `ε` (not squared), in the units of the signal.
-        epsilon: f32,
+        /// The bound on the residual.
+        tolerance: Tolerance,
         /// Optional cap on the number of atoms.
         max_atoms: Option<usize>,
     },
+}
+
+impl StopRule {
+    /// The cap on the number of atoms, when the rule sets one.
+    ///
+    /// ```
+    /// use codedcam::sparse::{StopRule, Tolerance};
+    /// assert_eq!(StopRule::Error { tolerance: Tolerance::Absolute(0.1), max_atoms: None }.max_atoms(), None);
+    /// ```
+    pub fn max_atoms(&self) -> Option<usize> {
+        match *self {
+            StopRule::Sparsity(t0) => Some(t0),
+            StopRule::Error { max_atoms, .. } => max_atoms,
+        }
+    }
+
+    /// The bound on the squared residual norm for a signal of squared norm `signal_norm_sq` (`None` for a
+    /// sparsity-limited rule, which does not test the residual).
+    ///
+    /// ```
+    /// use codedcam::sparse::{StopRule, Tolerance};
+    /// let r = StopRule::Error { tolerance: Tolerance::Relative(0.5), max_atoms: None };
+    /// assert_eq!(r.residual_sq_bound(4.0), Some(1.0));
+    /// ```
+    pub fn residual_sq_bound(&self, signal_norm_sq: f64) -> Option<f64> {
+        match self {
+            StopRule::Sparsity(_) => None,
+            StopRule::Error { tolerance, .. } => Some(tolerance.residual_sq_bound(signal_norm_sq)),
+        }
+    }
 }
 
 /// Parameters of a pursuit. The default is sparsity-limited with `T0 = 8`.
@@ -113,7 +203,7 @@ impl Default for OmpParams {
 pub struct ValidOmpParams {
     max_atoms: usize,
     sparsity_mode: bool,
-    eps2: f64,
+    tolerance: Tolerance,
     gram_tolerance: f64,
 }
 
@@ -127,6 +217,11 @@ impl ValidOmpParams {
     /// ```
     pub fn max_atoms(&self) -> usize {
         self.max_atoms
+    }
+
+    /// The bound on the squared residual for a signal of squared norm `xtx` (unused in sparsity mode).
+    fn eps2(&self, xtx: f64) -> f64 {
+        self.tolerance.residual_sq_bound(xtx)
     }
 }
 
@@ -151,7 +246,30 @@ impl OmpParams {
     /// ```
     pub fn error(epsilon: f32, max_atoms: Option<usize>) -> Self {
         OmpParams {
-            rule: StopRule::Error { epsilon, max_atoms },
+            rule: StopRule::Error {
+                tolerance: Tolerance::Absolute(epsilon),
+                max_atoms,
+            },
+            ..Default::default()
+        }
+    }
+
+    /// Error-limited pursuit: residual norm at most `rho` times the signal's norm, at most `max_atoms` atoms.
+    ///
+    /// ```
+    /// use codedcam::sparse::{omp_cholesky, OmpParams, StopReason};
+    /// let atoms = ndarray::array![[1.0f32, 0.0], [0.0, 1.0]];
+    /// // ‖r‖ = 1 after the first atom, within 0.5·‖x‖ = 0.5·√10: one atom suffices.
+    /// let c = omp_cholesky(atoms.view(), ndarray::array![3.0f32, 1.0].view(), &OmpParams::relative(0.5, None))
+    ///     .unwrap();
+    /// assert_eq!((c.indices.len(), c.stop), (1, StopReason::Tolerance));
+    /// ```
+    pub fn relative(rho: f32, max_atoms: Option<usize>) -> Self {
+        OmpParams {
+            rule: StopRule::Error {
+                tolerance: Tolerance::Relative(rho),
+                max_atoms,
+            },
             ..Default::default()
         }
     }
@@ -159,7 +277,7 @@ impl OmpParams {
     /// Checks the parameters for a dictionary of `n_atoms` atoms of length `dim`.
     ///
     /// The sparsity (or `max_atoms`) must be in `1..=min(K, n)`: more atoms than the signal length cannot be
-    /// linearly independent. `epsilon` must be finite and non-negative; `gram_tolerance` finite and non-negative.
+    /// linearly independent. The tolerance must be finite and non-negative; `gram_tolerance` finite and non-negative.
     ///
     /// ```
     /// use codedcam::sparse::OmpParams;
@@ -203,17 +321,15 @@ impl OmpParams {
                 Ok(ValidOmpParams {
                     max_atoms: t0,
                     sparsity_mode: true,
-                    eps2: 0.0,
+                    tolerance: Tolerance::Absolute(0.0),
                     gram_tolerance: self.gram_tolerance,
                 })
             }
-            StopRule::Error { epsilon, max_atoms } => {
-                if !(epsilon.is_finite() && epsilon >= 0.0) {
-                    return Err(Error::param(
-                        "tolerance",
-                        format!("must be finite and non-negative, got {epsilon}"),
-                    ));
-                }
+            StopRule::Error {
+                tolerance,
+                max_atoms,
+            } => {
+                tolerance.validate()?;
                 let m = max_atoms.unwrap_or(bound);
                 if m == 0 || m > bound {
                     return Err(Error::param(
@@ -226,7 +342,7 @@ impl OmpParams {
                 Ok(ValidOmpParams {
                     max_atoms: m,
                     sparsity_mode: false,
-                    eps2: epsilon as f64 * epsilon as f64,
+                    tolerance,
                     gram_tolerance: self.gram_tolerance,
                 })
             }
@@ -546,8 +662,9 @@ pub fn omp_cholesky(
     let mut l = vec![0.0f64; p.max_atoms * p.max_atoms];
     let mut gamma: Vec<f64> = Vec::new();
     let mut e: f64 = xs.iter().map(|v| v * v).sum();
+    let eps2 = p.eps2(e);
     let stop = loop {
-        if !p.sparsity_mode && e <= p.eps2 {
+        if !p.sparsity_mode && e <= eps2 {
             break StopReason::Tolerance;
         }
         if sel.len() == p.max_atoms {
@@ -952,8 +1069,9 @@ impl BatchOmp {
         s.sel.clear();
         let mut e = xtx;
         let mut delta_prev = 0.0f64;
+        let eps2 = p.eps2(xtx);
         let stop = loop {
-            if !p.sparsity_mode && e <= p.eps2 {
+            if !p.sparsity_mode && e <= eps2 {
                 break StopReason::Tolerance;
             }
             if s.sel.len() == p.max_atoms {

@@ -7,7 +7,7 @@ use super::filter::Acc16;
 use super::filter::{HalfBuffers, HalfInputs};
 use super::kernels::{axpy, prefetch, Isa, Pass, Roots};
 use super::table::{LineBuf, Rows};
-use super::{NeverOpen, Observer, Progress, SensingPath, Tolerance, BK, MIN_COLUMN_NORM_SQ};
+use super::{NeverOpen, Observer, Progress, SensingPath, StopRule, BK, MIN_COLUMN_NORM_SQ};
 use crate::patch::{average_in_place, PatchGrid};
 use ndarray::{ArrayView2, ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
@@ -26,8 +26,9 @@ pub(crate) struct Problem<'a> {
     pub(crate) m: usize,
     pub(crate) n: usize,
     pub(crate) nb: usize,
+    /// The most atoms a patch may select.
     pub(crate) sparsity: usize,
-    pub(crate) tolerance: Tolerance,
+    pub(crate) rule: StopRule,
     pub(crate) interval: usize,
     pub(crate) isa: Isa,
     pub(crate) rows: Rows,
@@ -295,7 +296,8 @@ impl<'a> Problem<'a> {
                 nsq += (v as f64) * (v as f64);
             }
         }
-        s.eps[p] = self.tolerance.epsilon(nsq);
+        // A sparsity-limited rule runs on while any residual is left.
+        s.eps[p] = self.rule.residual_sq_bound(nsq).unwrap_or(0.0);
         s.nsel[p] = 0;
         s.rnorm[p] = nsq;
     }

@@ -69,34 +69,24 @@ pub(crate) const BK: usize = 64;
 /// assert!(codedcam::solve::patch_sparse::MIN_COLUMN_NORM_SQ < 1e-6);
 /// ```
 pub const MIN_COLUMN_NORM_SQ: f32 = 1e-10;
-/// The stopping tolerance `ε` of OMP on the data residual of a patch.
+/// The most atoms one patch's pursuit may select (the driver counts them in a byte).
 ///
 /// ```
-/// use codedcam::solve::patch_sparse::Tolerance;
-/// assert_eq!(Tolerance::Relative(0.5).epsilon(4.0), 1.0);
-/// assert_eq!(Tolerance::Absolute(0.5).epsilon(4.0), 0.5);
+/// assert_eq!(codedcam::solve::patch_sparse::MAX_ATOMS, 255);
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Tolerance {
-    /// Stop when `‖A_p α − I_p‖ ≤ ρ·‖I_p‖` (so `ε = ρ²·‖I_p‖²`).
-    Relative(f32),
-    /// Stop when `‖A_p α − I_p‖² ≤ ε` (the paper's `ε`, in squared coded-image units).
-    Absolute(f32),
-}
-
-impl Tolerance {
-    /// The bound `ε` on the squared residual norm for a patch whose coded values have squared norm `norm_sq`.
-    ///
-    /// ```
-    /// assert_eq!(codedcam::solve::patch_sparse::Tolerance::Relative(0.5).epsilon(8.0), 2.0);
-    /// ```
-    pub fn epsilon(&self, norm_sq: f64) -> f64 {
-        match *self {
-            Tolerance::Relative(r) => (r as f64) * (r as f64) * norm_sq,
-            Tolerance::Absolute(e) => e as f64,
-        }
-    }
-}
+pub const MAX_ATOMS: usize = 255;
+/// The stopping rule of the per-patch OMP: the one rule type of every pursuit in codedcam, re-exported here.
+/// For a patch with coded values `I_p`, `Sparsity(S)` selects `S` atoms, and `Error { tolerance, max_atoms }`
+/// stops as soon as `‖A_p α − I_p‖` is within `tolerance` (`Relative(ρ)`: `ρ·‖I_p‖`; `Absolute(ε)`: `ε` in
+/// coded-image units, the paper's squared `ε` of Eq. 3 being `ε²`), at `max_atoms` atoms at the latest (`None`:
+/// `min(M², 255)`).
+///
+/// ```
+/// use codedcam::solve::patch_sparse::{StopRule, Tolerance};
+/// let rule = StopRule::Error { tolerance: Tolerance::Relative(0.5), max_atoms: Some(10) };
+/// assert_eq!(rule.residual_sq_bound(4.0), Some(1.0));
+/// ```
+pub use crate::sparse::{StopRule, Tolerance};
 
 /// The OMP settings a user chooses (the command line's `--sparsity`, `--tolerance`, `--stride`, Python's
 /// `sparsity=`, `tolerance=`, `stride=`, a study configuration's `[omp]` table): the one place their defaults
@@ -108,7 +98,7 @@ impl Tolerance {
 /// assert_eq!((o.sparsity, o.tolerance, o.stride), (10, 1e-3, 1));
 /// assert_eq!(o.params(), PatchSparseParams::default());
 /// let p = OmpSettings { sparsity: 5, tolerance: 0.01, stride: 2 }.params();
-/// assert_eq!((p.sparsity, p.stride), (5, 2));
+/// assert_eq!((p.rule.max_atoms(), p.stride), (Some(5), 2));
 /// ```
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -137,12 +127,14 @@ impl OmpSettings {
     ///
     /// ```
     /// let p = codedcam::solve::patch_sparse::OmpSettings { sparsity: 4, ..Default::default() }.params();
-    /// assert_eq!(p.sparsity, 4);
+    /// assert_eq!(p.rule.max_atoms(), Some(4));
     /// ```
     pub fn params(&self) -> PatchSparseParams {
         PatchSparseParams {
-            sparsity: self.sparsity,
-            tolerance: Tolerance::Relative(self.tolerance),
+            rule: StopRule::Error {
+                tolerance: Tolerance::Relative(self.tolerance),
+                max_atoms: Some(self.sparsity),
+            },
             stride: self.stride,
             threads: None,
             progress_interval: 1000,
@@ -155,15 +147,14 @@ impl OmpSettings {
 ///
 /// ```
 /// let p = codedcam::solve::PatchSparseParams::default();
-/// assert_eq!((p.sparsity, p.stride), (10, 1));
+/// assert_eq!((p.rule.max_atoms(), p.stride), (Some(10), 1));
 /// assert!(p.validate().is_ok());
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct PatchSparseParams {
-    /// Largest number of atoms per patch (OMP stops there at the latest).
-    pub sparsity: usize,
-    /// OMP stops as soon as the residual is within this tolerance.
-    pub tolerance: Tolerance,
+    /// When a patch's pursuit stops ([`StopRule`]): the default, from [`OmpSettings`], is at most 10 atoms or
+    /// as soon as the residual is within `10⁻³` of the coded patch's norm. At most 255 atoms per patch.
+    pub rule: StopRule,
     /// Distance between neighbouring patches, `1..=M`; the last row and column of patches always touch the
     /// border.
     pub stride: usize,
@@ -188,7 +179,7 @@ impl Default for PatchSparseParams {
 ///
 /// ```
 /// let v = codedcam::solve::PatchSparseParams::default().validate().unwrap();
-/// assert_eq!(v.params().sparsity, 10);
+/// assert_eq!(v.params().rule.max_atoms(), Some(10));
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct ValidPatchSparseParams(PatchSparseParams);
@@ -209,26 +200,20 @@ impl PatchSparseParams {
     /// Checks every setting (the stride against the patch size is checked once the dictionary is known).
     ///
     /// ```
-    /// let mut p = codedcam::solve::PatchSparseParams::default();
-    /// p.sparsity = 0;
+    /// use codedcam::solve::patch_sparse::{PatchSparseParams, StopRule};
+    /// let mut p = PatchSparseParams::default();
+    /// p.rule = StopRule::Sparsity(0);
     /// assert!(p.validate().is_err());
     /// ```
     pub fn validate(&self) -> Result<ValidPatchSparseParams> {
-        if self.sparsity == 0 || self.sparsity > 255 {
+        if let Some(s) = self.rule.max_atoms().filter(|&s| s == 0 || s > MAX_ATOMS) {
             return Err(Error::param(
                 "sparsity",
-                format!("must be in 1..=255 atoms, got {}", self.sparsity),
+                format!("must be in 1..={MAX_ATOMS} atoms, got {s}"),
             ));
         }
-        let tol_ok = match self.tolerance {
-            Tolerance::Relative(r) => r.is_finite() && r >= 0.0,
-            Tolerance::Absolute(e) => e.is_finite() && e >= 0.0,
-        };
-        if !tol_ok {
-            return Err(Error::param(
-                "tolerance",
-                format!("must be finite and non-negative, got {:?}", self.tolerance),
-            ));
+        if let StopRule::Error { tolerance, .. } = self.rule {
+            tolerance.validate()?;
         }
         if self.stride == 0 {
             return Err(Error::param("stride", "must be at least 1, got 0"));

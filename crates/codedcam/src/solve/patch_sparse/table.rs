@@ -160,8 +160,8 @@ impl<'a> Problem<'a> {
             n,
 
             nb,
-            sparsity: p.sparsity,
-            tolerance: p.tolerance,
+            sparsity: p.rule.max_atoms().unwrap_or(n).min(super::MAX_ATOMS),
+            rule: p.rule,
             interval: p.progress_interval,
             isa: Isa::of(kernel),
             rows,
