@@ -57,7 +57,10 @@ pub const MAX_BUILTIN: usize = 1000;
 /// The largest side of the built-in scenes, pixels.
 pub const MAX_SIZE: usize = 4096;
 
-/// An error of a study: a message that names the file, option or cell concerned.
+/// An error of a study: a message that names the file, option or cell concerned, and the error it comes from
+/// as its [`source`](std::error::Error::source) (a [`crate::Error`] for a file, a [`codedcam::Error`] or a
+/// cell's [`CellError`] for the computation), so that callers can match on the structured cause. As with
+/// [`crate::Error`], the message already quotes the cause's text.
 ///
 /// ```
 /// let e = codedcam_io::study::configure(&codedcam_io::study::Request { name: "fancy", ..Default::default() })
@@ -65,10 +68,11 @@ pub const MAX_SIZE: usize = 4096;
 /// assert!(e.to_string().starts_with("unknown study 'fancy'"));
 /// assert!(!e.is_io());
 /// ```
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug)]
 pub struct StudyError {
     message: String,
     io: bool,
+    source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
 }
 
 impl StudyError {
@@ -76,6 +80,7 @@ impl StudyError {
         StudyError {
             message: message.into(),
             io: false,
+            source: None,
         }
     }
 
@@ -89,6 +94,12 @@ impl StudyError {
     pub fn is_io(&self) -> bool {
         self.io
     }
+
+    /// This error with `what` in front of its message (the cause stays the source).
+    fn within(mut self, what: impl Display) -> Self {
+        self.message = format!("{what}: {}", self.message);
+        self
+    }
 }
 
 impl Display for StudyError {
@@ -97,26 +108,41 @@ impl Display for StudyError {
     }
 }
 
-impl std::error::Error for StudyError {}
+impl std::error::Error for StudyError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.source
+            .as_deref()
+            .map(|e| e as &(dyn std::error::Error + 'static))
+    }
+}
 
 impl From<crate::Error> for StudyError {
     fn from(e: crate::Error) -> Self {
         StudyError {
             io: e.kind() == crate::ErrorKind::Io,
             message: e.to_string(),
+            source: Some(Box::new(e)),
         }
     }
 }
 
 impl From<codedcam::Error> for StudyError {
     fn from(e: codedcam::Error) -> Self {
-        StudyError::new(e.to_string())
+        StudyError {
+            io: false,
+            message: e.to_string(),
+            source: Some(Box::new(e)),
+        }
     }
 }
 
 impl From<CellError> for StudyError {
     fn from(e: CellError) -> Self {
-        StudyError::new(e.to_string())
+        StudyError {
+            io: false,
+            message: e.to_string(),
+            source: Some(Box::new(e)),
+        }
     }
 }
 
@@ -131,22 +157,10 @@ trait Context<T> {
 
 impl<T, E: Into<StudyError>> Context<T> for std::result::Result<T, E> {
     fn context(self, what: impl Display) -> Result<T> {
-        self.map_err(|e| {
-            let e: StudyError = e.into();
-            StudyError {
-                message: format!("{what}: {}", e.message),
-                io: e.io,
-            }
-        })
+        self.map_err(|e| e.into().within(what))
     }
     fn with_context<D: Display>(self, what: impl FnOnce() -> D) -> Result<T> {
-        self.map_err(|e| {
-            let e: StudyError = e.into();
-            StudyError {
-                message: format!("{}: {}", what(), e.message),
-                io: e.io,
-            }
-        })
+        self.map_err(|e| e.into().within(what()))
     }
 }
 
@@ -839,6 +853,7 @@ fn csv_error(path: &Path, e: csv::Error) -> StudyError {
     StudyError {
         io: e.is_io_error(),
         message: format!("{}: {e}", path.display()),
+        source: Some(Box::new(e)),
     }
 }
 
@@ -1623,6 +1638,45 @@ mod tests {
                 row
             })
             .collect()
+    }
+
+    /// A failure keeps its cause as the source, with its structured fields, below the study's context.
+    #[test]
+    fn errors_keep_their_cause_as_the_source() {
+        use std::error::Error as _;
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("nowhere.toml");
+        let r = Request {
+            name: "bump-length",
+            config: Some(&missing),
+            ..Default::default()
+        };
+        let e = configure(&r).unwrap_err();
+        assert!(e.is_io());
+        assert!(e.to_string().starts_with("reading --config "), "{e}");
+        let file = e.source().unwrap().downcast_ref::<crate::Error>().unwrap();
+        assert_eq!(file.kind(), crate::ErrorKind::Io);
+        assert_eq!(file.path(), missing.as_path());
+        let os = file
+            .source()
+            .unwrap()
+            .downcast_ref::<std::io::Error>()
+            .unwrap();
+        assert_eq!(os.kind(), std::io::ErrorKind::NotFound);
+        // A library error: the bump-length study on a scene of 5 frames, fewer than its T.
+        let videos = vec!["scene:mix:5x32x32".to_string()];
+        let mut c = small();
+        c.scenes.videos = videos;
+        c.scenes.builtin = 0;
+        let e = run(&c, None, &dir.path().join("s"), "-o", &|_| {}).unwrap_err();
+        assert!(!e.is_io());
+        let mut chain = e.source();
+        let mut library = false;
+        while let Some(c) = chain {
+            library |= c.downcast_ref::<codedcam::Error>().is_some();
+            chain = c.source();
+        }
+        assert!(library, "no codedcam::Error in the chain of: {e}");
     }
 
     #[test]
