@@ -603,19 +603,12 @@ fn reconstruct(
                      (got '{method}')"
                 )));
             }
-            let mut joint = codedcam::colour::JointParams::default();
-            if let Some(n) = joint_iterations {
-                joint.iterations = n;
-            }
-            if let Some((first, last)) = joint_weight {
-                (joint.weight, joint.weight_final) = (first, last);
-            }
-            if let Some(k) = chroma_factor {
-                joint.chroma_factor = k;
-            }
-            joint
-                .validate()
-                .map_err(|e| PyValueError::new_err(format!("colour_method='joint': {e}")))?;
+            let joint = codedcam::colour::JointParams::with_overrides(
+                joint_iterations,
+                joint_weight,
+                chroma_factor,
+            )
+            .map_err(|e| PyValueError::new_err(format!("colour_method='joint': {e}")))?;
             Some(codedcam::colour::ColourOptions {
                 bayer: parse(b)?,
                 method,

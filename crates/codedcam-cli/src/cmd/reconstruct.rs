@@ -805,27 +805,22 @@ fn joint_params(a: &ReconstructArgs) -> Result<JointParams> {
             a.colour_method
         );
     }
-    let mut p = JointParams::default();
-    if let Some(n) = a.joint_iterations {
-        p.iterations = n;
-    }
-    if let Some(w) = &a.joint_weight {
-        let (first, last) = w
-            .split_once(':')
-            .with_context(|| format!("--joint-weight: '{w}' is not FIRST:LAST (e.g. 0.15:0.05)"))?;
-        let num = |v: &str| -> Result<f32> {
-            v.trim()
-                .parse()
-                .with_context(|| format!("--joint-weight: '{v}' is not a number"))
-        };
-        (p.weight, p.weight_final) = (num(first)?, num(last)?);
-    }
-    if let Some(k) = a.chroma_factor {
-        p.chroma_factor = k;
-    }
-    p.validate()
-        .map_err(|e| anyhow::anyhow!("--colour-method joint: {e}"))?;
-    Ok(p)
+    let weight = match &a.joint_weight {
+        Some(w) => {
+            let (first, last) = w.split_once(':').with_context(|| {
+                format!("--joint-weight: '{w}' is not FIRST:LAST (e.g. 0.15:0.05)")
+            })?;
+            let num = |v: &str| -> Result<f32> {
+                v.trim()
+                    .parse()
+                    .with_context(|| format!("--joint-weight: '{v}' is not a number"))
+            };
+            Some((num(first)?, num(last)?))
+        }
+        None => None,
+    };
+    JointParams::with_overrides(a.joint_iterations, weight, a.chroma_factor)
+        .map_err(|e| anyhow::anyhow!("--colour-method joint: {e}"))
 }
 
 fn parse_schedule(s: &str) -> Result<Vec<(f32, usize)>> {

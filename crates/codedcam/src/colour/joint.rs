@@ -66,6 +66,35 @@ impl Default for JointParams {
 }
 
 impl JointParams {
+    /// The defaults with the settings a user gave (the command line's `--joint-iterations`,
+    /// `--joint-weight FIRST:LAST` and `--chroma-factor`, Python's `joint_iterations=`, `joint_weight=`,
+    /// `chroma_factor=`), validated.
+    ///
+    /// ```
+    /// use codedcam::colour::JointParams;
+    /// let p = JointParams::with_overrides(Some(5), Some((0.2, 0.1)), None).unwrap();
+    /// assert_eq!((p.iterations, p.weight, p.weight_final), (5, 0.2, 0.1));
+    /// assert_eq!(p.chroma_factor, JointParams::default().chroma_factor);
+    /// assert!(JointParams::with_overrides(None, Some((0.1, 0.2)), None).is_err());
+    /// ```
+    pub fn with_overrides(
+        iterations: Option<usize>,
+        weight: Option<(f32, f32)>,
+        chroma_factor: Option<f32>,
+    ) -> Result<Self> {
+        let d = JointParams::default();
+        let (weight, weight_final) = weight.unwrap_or((d.weight, d.weight_final));
+        let p = JointParams {
+            iterations: iterations.unwrap_or(d.iterations),
+            weight,
+            weight_final,
+            chroma_factor: chroma_factor.unwrap_or(d.chroma_factor),
+            ..d
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
     /// Checks every setting: weights finite and non-negative, `weight_final ≤ weight`, at most 10 000
     /// iterations, at least one TV iteration.
     ///
