@@ -19,8 +19,8 @@ pub enum DictCommand {
     /// Concatenate dictionaries of the same T and M (e.g. 20 x 5000 atoms learned from 20 videos)
     #[command(after_help = crate::cmd::EXIT_CODES)]
     Merge(MergeArgs),
-    /// Write one of the dictionaries shipped with codedcam (learned with `codedcam train` on synthetic video),
-    /// or list them
+    /// Write one of the dictionaries shipped with codedcam (learned with `codedcam train` on synthetic video
+    /// and Big Buck Bunny), or list them
     #[command(after_help = crate::cmd::EXIT_CODES)]
     Builtin(BuiltinArgs),
     /// Store a dictionary as a float16 .npy (half the size), the format of the shipped dictionaries
