@@ -8,7 +8,7 @@ T=$1
 here="$(cd "$(dirname "$0")" && pwd)"
 footage="$(mktemp -d)"
 trap 'rm -rf "$footage"' EXIT
-python3 "$here/footage.py" "$footage"
+"${PYTHON:-python3}" "$here/footage.py" "$footage"   # needs numpy (PYTHON=... picks the interpreter)
 videos=()
 for kind in translate rotate zoom occlusion deform mix; do
   for seed in 1 2 3; do
