@@ -95,6 +95,19 @@ impl StudyError {
         self.io
     }
 
+    /// An error with `message` (which quotes `cause`) whose source is `cause`; `io` marks a file-system failure.
+    fn caused_by(
+        io: bool,
+        message: String,
+        cause: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        StudyError {
+            io,
+            message,
+            source: Some(Box::new(cause)),
+        }
+    }
+
     /// This error with `what` in front of its message (the cause stays the source).
     fn within(mut self, what: impl Display) -> Self {
         self.message = format!("{what}: {}", self.message);
@@ -118,31 +131,19 @@ impl std::error::Error for StudyError {
 
 impl From<crate::Error> for StudyError {
     fn from(e: crate::Error) -> Self {
-        StudyError {
-            io: e.kind() == crate::ErrorKind::Io,
-            message: e.to_string(),
-            source: Some(Box::new(e)),
-        }
+        StudyError::caused_by(e.kind() == crate::ErrorKind::Io, e.to_string(), e)
     }
 }
 
 impl From<codedcam::Error> for StudyError {
     fn from(e: codedcam::Error) -> Self {
-        StudyError {
-            io: false,
-            message: e.to_string(),
-            source: Some(Box::new(e)),
-        }
+        StudyError::caused_by(false, e.to_string(), e)
     }
 }
 
 impl From<CellError> for StudyError {
     fn from(e: CellError) -> Self {
-        StudyError {
-            io: false,
-            message: e.to_string(),
-            source: Some(Box::new(e)),
-        }
+        StudyError::caused_by(false, e.to_string(), e)
     }
 }
 
@@ -850,11 +851,7 @@ fn prepare_dir(dir: &Path, label: &str, file: &StudyConfig) -> Result<bool> {
 }
 
 fn csv_error(path: &Path, e: csv::Error) -> StudyError {
-    StudyError {
-        io: e.is_io_error(),
-        message: format!("{}: {e}", path.display()),
-        source: Some(Box::new(e)),
-    }
+    StudyError::caused_by(e.is_io_error(), format!("{}: {e}", path.display()), e)
 }
 
 /// Reads the rows already in `results.csv`, keeping those before the first unreadable record (an interrupted
