@@ -74,8 +74,9 @@ fn main() {
     if args.iter().any(|a| a == "--checksum") {
         // FNV-1a over the bits of the reconstructed video, to compare kernels and thread counts.
         let (mask, dict, coded) = case.build().expect("case");
+        let op = codedcam::sensing::CodedExposure::new(mask).expect("mask");
         let (video, _) = codedcam::solve::patch_sparse::reconstruct(
-            mask.view(),
+            &op,
             coded.view(),
             &dict,
             &case.params,

@@ -41,10 +41,10 @@ fn main() -> codedcam::Result<()> {
             factor_y: k,
             factor_x: k,
         };
-        let mask = thin.generate(h, w, 0)?;
-        let coded = CodedExposure::from_binary(&mask)?.apply(video.view())?;
+        let op = CodedExposure::from_binary(&thin.generate(h, w, 0)?)?;
+        let coded = op.apply(video.view())?;
         let now = Instant::now();
-        let (est, _) = thin_out::reconstruct(coded.view(), mask.view(), &Default::default())?;
+        let (est, _) = thin_out::reconstruct(&op, coded.view(), &Default::default())?;
         report(
             &format!("thin-out {k}x{k}"),
             &est,
@@ -55,11 +55,10 @@ fn main() -> codedcam::Result<()> {
             frames: t,
             block: Grid::default_block(t),
         };
-        let mask = grid.generate(h, w, 0)?;
-        let coded = CodedExposure::from_binary(&mask)?.apply(video.view())?;
+        let op = CodedExposure::from_binary(&grid.generate(h, w, 0)?)?;
+        let coded = op.apply(video.view())?;
         let now = Instant::now();
-        let (est, info) =
-            flexible_voxels::reconstruct(coded.view(), mask.view(), &Default::default())?;
+        let (est, info) = flexible_voxels::reconstruct(&op, coded.view(), &Default::default())?;
         let secs = now.elapsed().as_secs_f64();
         let hist: Vec<String> = info
             .interpretations
@@ -77,7 +76,7 @@ fn main() -> codedcam::Result<()> {
         let op = CodedExposure::from_binary(&mask)?;
         let coded = op.apply(video.view())?;
         let now = Instant::now();
-        let (est, info) = p2c2::reconstruct(coded.view(), &op, &Default::default())?;
+        let (est, info) = p2c2::reconstruct(&op, coded.view(), &Default::default())?;
         let secs = now.elapsed().as_secs_f64();
         report("p2c2 stage A (without Ω)", &info.stage_a, None)?;
         report("p2c2 (3 B–C rounds)", &est, Some(secs))?;

@@ -7,6 +7,11 @@ use codedcam::sensing::CodedExposure;
 use codedcam::shutter::{Grid, Shutter};
 use ndarray::{Array2, Array3, Axis};
 
+/// The forward model of a binary mask, as every solver takes it.
+fn op(mask: &Array3<u8>) -> CodedExposure {
+    CodedExposure::from_binary(mask).unwrap()
+}
+
 fn static_video(frame: &Array2<f32>, t_count: usize) -> Array3<f32> {
     let (h, w) = frame.dim();
     Array3::from_shape_fn((t_count, h, w), |(_, y, x)| frame[[y, x]])
@@ -28,7 +33,7 @@ fn check_static(t_count: usize, block: usize) {
         .apply(video.view())
         .unwrap();
     let (est, info) =
-        reconstruct(coded.view(), mask.view(), &FlexibleVoxelsParams::default()).unwrap();
+        reconstruct(&op(&mask), coded.view(), &FlexibleVoxelsParams::default()).unwrap();
     assert_eq!(info.block, block);
     assert_eq!(info.interpretations.first(), Some(&1));
     assert_eq!(info.interpretations.last(), Some(&(block * block)));
@@ -83,7 +88,7 @@ fn flexible_voxels_give_moving_regions_more_sub_frames() {
         .apply(video.view())
         .unwrap();
     let (_, info) =
-        reconstruct(coded.view(), mask.view(), &FlexibleVoxelsParams::default()).unwrap();
+        reconstruct(&op(&mask), coded.view(), &FlexibleVoxelsParams::default()).unwrap();
     let mean_label = |x0: usize, x1: usize| {
         let mut s = 0usize;
         let mut n = 0usize;
@@ -134,12 +139,12 @@ fn flexible_voxels_are_deterministic_across_thread_counts() {
         .apply(video.view())
         .unwrap();
     let p = FlexibleVoxelsParams::default();
-    let a = reconstruct(coded.view(), mask.view(), &p).unwrap();
+    let a = reconstruct(&op(&mask), coded.view(), &p).unwrap();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .unwrap();
-    let b = pool.install(|| reconstruct(coded.view(), mask.view(), &p).unwrap());
+    let b = pool.install(|| reconstruct(&op(&mask), coded.view(), &p).unwrap());
     assert_eq!(a.0, b.0);
     assert_eq!(a.1, b.1);
 }
@@ -154,7 +159,7 @@ fn flexible_voxels_errors() {
     .generate(12, 12, 0)
     .unwrap();
     let zeros = Array2::<f32>::zeros((12, 12));
-    assert!(reconstruct(Array2::<f32>::zeros((12, 11)).view(), mask.view(), &p).is_err());
+    assert!(reconstruct(&op(&mask), Array2::<f32>::zeros((12, 11)).view(), &p).is_err());
     // a thin-out mask with a 2 x 3 cell is not a square grid
     let thin = ThinOut {
         frames: 6,
@@ -163,11 +168,11 @@ fn flexible_voxels_errors() {
     }
     .generate(12, 12, 0)
     .unwrap();
-    let e = reconstruct(zeros.view(), thin.view(), &p).unwrap_err();
+    let e = reconstruct(&op(&thin), zeros.view(), &p).unwrap_err();
     assert!(e.to_string().contains("square"), "{e}");
     // a random mask has pixels opening several times
     let random = codedcam::baseline::p2c2::random_binary_mask(9, 12, 12, 0.5, 2).unwrap();
-    assert!(reconstruct(zeros.view(), random.view(), &p).is_err());
+    assert!(reconstruct(&op(&random), zeros.view(), &p).is_err());
     // an image smaller than one block
     let small = Grid {
         frames: 9,
@@ -175,14 +180,14 @@ fn flexible_voxels_errors() {
     }
     .generate(2, 12, 0)
     .unwrap();
-    assert!(reconstruct(Array2::<f32>::zeros((2, 12)).view(), small.view(), &p).is_err());
+    assert!(reconstruct(&op(&small), Array2::<f32>::zeros((2, 12)).view(), &p).is_err());
     // bad parameters
     let bad = FlexibleVoxelsParams {
         prefilter: Some(f32::NAN),
         ..Default::default()
     };
-    assert!(reconstruct(zeros.view(), mask.view(), &bad).is_err());
+    assert!(reconstruct(&op(&mask), zeros.view(), &bad).is_err());
     let mut bad = FlexibleVoxelsParams::default();
     bad.flow.levels = 0;
-    assert!(reconstruct(zeros.view(), mask.view(), &bad).is_err());
+    assert!(reconstruct(&op(&mask), zeros.view(), &bad).is_err());
 }

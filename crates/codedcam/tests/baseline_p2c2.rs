@@ -17,7 +17,7 @@ fn p2c2_improves_on_its_first_stage_on_a_translating_scene() {
     let coded = op.apply(video.view()).unwrap();
     let params = P2c2Params::default();
     let mut stages = Vec::new();
-    let (est, info) = reconstruct_with(coded.view(), &op, &params, &mut |p| {
+    let (est, info) = reconstruct_with(&op, coded.view(), &params, &mut |p| {
         if p.iteration == p.iterations {
             stages.push(p.stage);
         }
@@ -50,8 +50,8 @@ fn p2c2_improves_on_its_first_stage_on_a_translating_scene() {
     assert!(est.iter().all(|&v| (0.0..=1.0).contains(&v)));
     // the Stage-A estimate is what a run without B–C rounds returns
     let only_a = reconstruct(
-        coded.view(),
         &op,
+        coded.view(),
         &P2c2Params {
             rounds: 0,
             ..params
@@ -73,12 +73,12 @@ fn p2c2_is_deterministic_across_thread_counts() {
         rounds: 1,
         ..Default::default()
     };
-    let a = reconstruct(coded.view(), &op, &params).unwrap();
+    let a = reconstruct(&op, coded.view(), &params).unwrap();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .unwrap();
-    let b = pool.install(|| reconstruct(coded.view(), &op, &params).unwrap());
+    let b = pool.install(|| reconstruct(&op, coded.view(), &params).unwrap());
     assert_eq!(a.0, b.0);
     assert_eq!(a.1, b.1);
 }
@@ -111,14 +111,14 @@ fn p2c2_errors() {
     let op = CodedExposure::from_binary(&random_binary_mask(4, 16, 16, 0.5, 0).unwrap()).unwrap();
     let coded = Array2::<f32>::zeros((16, 16));
     assert!(reconstruct(
-        Array2::<f32>::zeros((16, 15)).view(),
         &op,
+        Array2::<f32>::zeros((16, 15)).view(),
         &P2c2Params::default()
     )
     .is_err());
     let mut nan = coded.clone();
     nan[[2, 2]] = f32::INFINITY;
-    assert!(reconstruct(nan.view(), &op, &P2c2Params::default()).is_err());
+    assert!(reconstruct(&op, nan.view(), &P2c2Params::default()).is_err());
     for bad in [
         P2c2Params {
             iterations: 0,
@@ -142,7 +142,7 @@ fn p2c2_errors() {
         },
     ] {
         assert!(
-            reconstruct(coded.view(), &op, &bad).is_err(),
+            reconstruct(&op, coded.view(), &bad).is_err(),
             "{bad:?} should be rejected"
         );
     }

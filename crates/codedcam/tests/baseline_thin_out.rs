@@ -7,6 +7,11 @@ use codedcam::shutter::Shutter;
 use ndarray::{Array2, Array3};
 use std::f64::consts::TAU;
 
+/// The forward model of a binary mask, as every solver takes it.
+fn op(mask: &Array3<u8>) -> CodedExposure {
+    CodedExposure::from_binary(mask).unwrap()
+}
+
 // f(y, x) = 0.5 + A sin(ωy·y + φy) cos(ωx·x + φx)
 const A: f64 = 0.3;
 const WY: f64 = TAU / 40.0;
@@ -73,7 +78,7 @@ fn check_smooth_static(ky: usize, kx: usize, r: usize) {
         .unwrap()
         .apply(video.view())
         .unwrap();
-    let (est, info) = reconstruct(coded.view(), mask.view(), &ThinOutParams::default()).unwrap();
+    let (est, info) = reconstruct(&op(&mask), coded.view(), &ThinOutParams::default()).unwrap();
     assert_eq!((info.factor_y, info.factor_x), (ky, kx));
     assert_eq!(info.slot_frames.len(), ky * kx);
     let (dy1, dy2) = (A * WY, A * WY * WY);
@@ -126,8 +131,8 @@ fn thin_out_assigns_each_slot_its_own_time_average() {
         .apply(video.view())
         .unwrap();
     let (est, _) = reconstruct(
+        &op(&mask),
         coded.view(),
-        mask.view(),
         &ThinOutParams {
             interpolation: Interpolation::Nearest,
         },
@@ -159,23 +164,23 @@ fn thin_out_errors() {
     .unwrap();
     let p = ThinOutParams::default();
     // coded image of the wrong size
-    assert!(reconstruct(Array2::<f32>::zeros((8, 9)).view(), mask.view(), &p).is_err());
+    assert!(reconstruct(&op(&mask), Array2::<f32>::zeros((8, 9)).view(), &p).is_err());
     // non-finite coded image
     let mut nan = Array2::<f32>::zeros((8, 8));
     nan[[1, 1]] = f32::NAN;
-    assert!(reconstruct(nan.view(), mask.view(), &p).is_err());
+    assert!(reconstruct(&op(&mask), nan.view(), &p).is_err());
     // a pixel opening twice
     let mut twice = mask.clone();
     twice[[3, 0, 0]] = 1;
-    let e = reconstruct(Array2::<f32>::zeros((8, 8)).view(), twice.view(), &p).unwrap_err();
+    let e = reconstruct(&op(&twice), Array2::<f32>::zeros((8, 8)).view(), &p).unwrap_err();
     assert!(e.to_string().contains("more than once"), "{e}");
     // a pixel that never opens
     let mut never = mask.clone();
     never[[0, 0, 0]] = 0;
-    assert!(reconstruct(Array2::<f32>::zeros((8, 8)).view(), never.view(), &p).is_err());
+    assert!(reconstruct(&op(&never), Array2::<f32>::zeros((8, 8)).view(), &p).is_err());
     // a global shutter is one slot: fine (K = 1); a random mask is not a thin-out mask
     let random = codedcam::baseline::p2c2::random_binary_mask(4, 8, 8, 0.5, 1).unwrap();
-    assert!(reconstruct(Array2::<f32>::zeros((8, 8)).view(), random.view(), &p).is_err());
+    assert!(reconstruct(&op(&random), Array2::<f32>::zeros((8, 8)).view(), &p).is_err());
     // bad shutter parameters
     assert!(ThinOut {
         frames: 3,

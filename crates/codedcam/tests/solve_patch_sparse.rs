@@ -18,6 +18,11 @@ fn rng(seed: u64) -> ChaCha8Rng {
 }
 
 /// Each pixel open on `[s, s+l)`, `s` uniform in `0..=t-l`.
+/// The forward model of `mask`, as the solvers take it.
+fn op(mask: &Array3<f32>) -> CodedExposure {
+    CodedExposure::new(mask.clone()).unwrap()
+}
+
 fn bump_mask(t: usize, h: usize, w: usize, l: usize, seed: u64) -> Array3<f32> {
     let mut r = rng(seed);
     let mut m = Array3::zeros((t, h, w));
@@ -101,7 +106,7 @@ fn omp_recovers_planted_codes_through_the_patch_sensing_matrix() {
             .apply(truth.view())
             .unwrap();
         let (est, info) =
-            reconstruct(mask.view(), coded.view(), &d, &exact_params(1), None).unwrap();
+            reconstruct(&op(&mask), coded.view(), &d, &exact_params(1), None).unwrap();
         assert_eq!(info.patches, 1);
         // OMP may pick a wrong atom on the way (its coefficient then goes to zero), never more than the cap.
         assert!(
@@ -139,7 +144,7 @@ fn tiled_planted_video_is_recovered_with_stride_m() {
         .unwrap()
         .apply(truth.view())
         .unwrap();
-    let (est, info) = reconstruct(mask.view(), coded.view(), &d, &exact_params(m), None).unwrap();
+    let (est, info) = reconstruct(&op(&mask), coded.view(), &d, &exact_params(m), None).unwrap();
     assert_eq!(info.patches, 12);
     assert!(matches!(info.sensing, SensingPath::Table { .. }));
     let err = max_abs_diff(&est, &truth);
@@ -290,7 +295,7 @@ fn check_against_reference(mask: Array3<f32>, expect_table: bool) {
         stride: 2,
         ..PatchSparseParams::default()
     };
-    let (fast, info) = reconstruct(mask.view(), coded.view(), &d, &p, None).unwrap();
+    let (fast, info) = reconstruct(&op(&mask), coded.view(), &d, &p, None).unwrap();
     assert_eq!(
         matches!(info.sensing, SensingPath::Table { .. }),
         expect_table,
@@ -328,7 +333,7 @@ fn run_with_threads(
         threads: Some(threads),
         ..PatchSparseParams::default()
     };
-    let (v, _) = reconstruct(mask.view(), coded.view(), d, &p, None).unwrap();
+    let (v, _) = reconstruct(&op(mask), coded.view(), d, &p, None).unwrap();
     v.iter().map(|x| x.to_bits()).collect()
 }
 
@@ -367,7 +372,7 @@ fn never_open_pixel_is_reported_and_reconstruction_runs() {
         .apply(video.view())
         .unwrap();
     let (est, info) = reconstruct(
-        mask.view(),
+        &op(&mask),
         coded.view(),
         &d,
         &PatchSparseParams::default(),
@@ -385,7 +390,7 @@ fn never_open_pixel_is_reported_and_reconstruction_runs() {
         .apply(video.view())
         .unwrap();
     let (_, info) = reconstruct(
-        full.view(),
+        &op(&full),
         coded.view(),
         &d,
         &PatchSparseParams::default(),
@@ -410,7 +415,7 @@ fn observer_reports_progress_up_to_total() {
         progress_interval: 50,
         ..PatchSparseParams::default()
     };
-    let (_, info) = reconstruct(mask.view(), coded.view(), &d, &params, Some(&obs)).unwrap();
+    let (_, info) = reconstruct(&op(&mask), coded.view(), &d, &params, Some(&obs)).unwrap();
     let seen = seen.into_inner().unwrap();
     assert_eq!(info.patches, 1296);
     assert!(seen.len() >= 2, "{seen:?}");
@@ -428,9 +433,9 @@ fn into_buffer_matches_allocating_call() {
         .apply(random_video(t, h, w, 73).view())
         .unwrap();
     let p = PatchSparseParams::default();
-    let (a, _) = reconstruct(mask.view(), coded.view(), &d, &p, None).unwrap();
+    let (a, _) = reconstruct(&op(&mask), coded.view(), &d, &p, None).unwrap();
     let mut b = Array3::<f32>::from_elem((t, h, w), 7.0);
-    reconstruct_into(mask.view(), coded.view(), &d, &p, None, b.view_mut()).unwrap();
+    reconstruct_into(&op(&mask), coded.view(), &d, &p, None, b.view_mut()).unwrap();
     assert_eq!(a, b);
 }
 
@@ -443,20 +448,20 @@ fn errors_name_what_disagrees() {
     let p = PatchSparseParams::default();
     // Mask with the wrong number of sub-frames.
     let m7 = bump_mask(7, h, w, 2, 83);
-    match reconstruct(m7.view(), coded.view(), &d, &p, None) {
+    match reconstruct(&op(&m7), coded.view(), &d, &p, None) {
         Err(Error::Shape { what, .. }) => assert!(what.contains("sub-frames"), "{what}"),
         other => panic!("expected a shape error, got {other:?}"),
     }
     // Coded image of the wrong size.
     let c2 = Array2::<f32>::zeros((h, w + 1));
-    match reconstruct(mask.view(), c2.view(), &d, &p, None) {
+    match reconstruct(&op(&mask), c2.view(), &d, &p, None) {
         Err(Error::Shape { what, .. }) => assert!(what.contains("coded image"), "{what}"),
         other => panic!("expected a shape error, got {other:?}"),
     }
     // Output buffer of the wrong size.
     let mut out = Array3::<f32>::zeros((t, h + 1, w));
     assert!(matches!(
-        reconstruct_into(mask.view(), coded.view(), &d, &p, None, out.view_mut()),
+        reconstruct_into(&op(&mask), coded.view(), &d, &p, None, out.view_mut()),
         Err(Error::Shape { .. })
     ));
     // Stride larger than the patch, and stride 0.
@@ -465,7 +470,7 @@ fn errors_name_what_disagrees() {
             stride,
             ..p.clone()
         };
-        match reconstruct(mask.view(), coded.view(), &d, &ps, None) {
+        match reconstruct(&op(&mask), coded.view(), &d, &ps, None) {
             Err(Error::Param { name, .. }) => assert_eq!(name, "stride"),
             other => panic!("expected a stride error, got {other:?}"),
         }
@@ -476,27 +481,25 @@ fn errors_name_what_disagrees() {
         ..p.clone()
     };
     assert!(matches!(
-        reconstruct(mask.view(), coded.view(), &d, &ps, None),
+        reconstruct(&op(&mask), coded.view(), &d, &ps, None),
         Err(Error::Param { .. })
     ));
     // Patch larger than the image.
     let small = bump_mask(t, 4, 10, 2, 84);
     let cs = Array2::<f32>::zeros((4, 10));
     assert!(matches!(
-        reconstruct(small.view(), cs.view(), &d, &p, None),
+        reconstruct(&op(&small), cs.view(), &d, &p, None),
         Err(Error::Param { .. })
     ));
     // Mask values outside [0, 1] and NaN in the coded image.
+    // (the operator, which every solver takes, refuses the mask, so no solver can be given one).
     let mut bad = mask.clone();
     bad[[0, 0, 0]] = 2.0;
-    assert!(matches!(
-        reconstruct(bad.view(), coded.view(), &d, &p, None),
-        Err(Error::Param { .. })
-    ));
+    assert!(matches!(CodedExposure::new(bad), Err(Error::Param { .. })));
     let mut cn = coded.clone();
     cn[[1, 1]] = f32::NAN;
     assert!(matches!(
-        reconstruct(mask.view(), cn.view(), &d, &p, None),
+        reconstruct(&op(&mask), cn.view(), &d, &p, None),
         Err(Error::NonFinite { .. })
     ));
     // Raw atoms: NaN, and a length that does not match T·M·M.
@@ -504,7 +507,7 @@ fn errors_name_what_disagrees() {
     atoms[[3, 7]] = f32::NAN;
     let mut out = Array3::<f32>::zeros((t, h, w));
     match reconstruct_atoms_into(
-        mask.view(),
+        &op(&mask),
         coded.view(),
         atoms.view(),
         t,
@@ -519,7 +522,7 @@ fn errors_name_what_disagrees() {
     let atoms = d.atoms().to_owned();
     assert!(matches!(
         reconstruct_atoms_into(
-            mask.view(),
+            &op(&mask),
             coded.view(),
             atoms.view(),
             t,
@@ -567,7 +570,7 @@ fn every_kernel_gives_the_same_video() {
             threads: Some(threads),
             ..PatchSparseParams::default()
         };
-        let (v, info) = reconstruct(mask.view(), coded.view(), &d, &p, None).unwrap();
+        let (v, info) = reconstruct(&op(&mask), coded.view(), &d, &p, None).unwrap();
         assert_eq!(info.kernel, k);
         v
     };
@@ -599,7 +602,7 @@ fn an_unsupported_kernel_is_an_error() {
             kernel: Some(k),
             ..PatchSparseParams::default()
         };
-        match reconstruct(mask.view(), coded.view(), &d, &p, None) {
+        match reconstruct(&op(&mask), coded.view(), &d, &p, None) {
             Ok(_) => assert!(k.is_supported(), "{k} ran on a processor without it"),
             Err(Error::Param { name, reason }) => {
                 assert!(!k.is_supported(), "{k}: {reason}");

@@ -207,7 +207,7 @@ fn reconstruct(
         dict.len()
     )?;
     let params = a.omp.params(None);
-    let (omp, info) = patch_sparse::reconstruct(op.mask(), coded.view(), &dict, &params, None)
+    let (omp, info) = patch_sparse::reconstruct(op, coded.view(), &dict, &params, None)
         .context("reconstructing (OMP)")?;
     let omp = omp.mapv(|v| v.clamp(0.0, 1.0));
     let (gap, ginfo) = gap_tv::reconstruct(op, coded.view(), &gap_tv::GapTvParams::default(), None)

@@ -30,18 +30,20 @@
 //! let frame = ndarray::Array2::from_shape_fn((24, 24), |(y, x)| 0.3 + 0.01 * (y + x) as f32);
 //! let video = ndarray::Array3::from_shape_fn((9, 24, 24), |(_, y, x)| frame[[y, x]]);
 //! let mask = Grid { frames: 9, block: 3 }.generate(24, 24, 0).unwrap();
-//! let coded = CodedExposure::from_binary(&mask).unwrap().apply(video.view()).unwrap();
-//! let (est, info) = reconstruct(coded.view(), mask.view(), &FlexibleVoxelsParams::default()).unwrap();
+//! let op = CodedExposure::from_binary(&mask).unwrap();
+//! let coded = op.apply(video.view()).unwrap();
+//! let (est, info) = reconstruct(&op, coded.view(), &FlexibleVoxelsParams::default()).unwrap();
 //! assert!(info.labels.iter().all(|&n| n == 1));
 //! assert!((est[[4, 10, 10]] - frame[[10, 10]]).abs() < 1e-5);
 //! ```
 
 use super::flow::{gaussian_blur, lucas_kanade, Flow, FlowParams};
 use super::lattice::{Lattice, SlotLayout};
-use super::{check_coded, check_mask_u8, Interpolation};
+use super::{binary_mask, check_coded, Interpolation};
+use crate::sensing::CodedExposure;
 use crate::video::Video;
 use crate::{Error, Result};
-use ndarray::{Array2, Array3, ArrayView2, ArrayView3, Axis, Zip};
+use ndarray::{Array2, Array3, ArrayView2, Axis, Zip};
 use rayon::prelude::*;
 
 /// Parameters of the flexible-voxels reconstruction.
@@ -151,18 +153,25 @@ struct Interp {
 /// ```
 /// use codedcam::baseline::flexible_voxels::{reconstruct, FlexibleVoxelsParams};
 /// use codedcam::baseline::thin_out::ThinOut;
+/// use codedcam::sensing::CodedExposure;
 /// use codedcam::shutter::Shutter;
 /// let not_square = ThinOut { frames: 6, factor_y: 2, factor_x: 3 }.generate(12, 12, 0).unwrap();
+/// let op = CodedExposure::from_binary(&not_square).unwrap();
 /// let coded = ndarray::Array2::<f32>::zeros((12, 12));
-/// assert!(reconstruct(coded.view(), not_square.view(), &FlexibleVoxelsParams::default()).is_err());
+/// assert!(reconstruct(&op, coded.view(), &FlexibleVoxelsParams::default()).is_err());
+/// // A real-valued (measured) mask has no slots to read.
+/// let real = CodedExposure::new(ndarray::Array3::from_elem((4, 12, 12), 0.5)).unwrap();
+/// let e = reconstruct(&real, coded.view(), &FlexibleVoxelsParams::default()).unwrap_err();
+/// assert!(e.to_string().contains("binary"));
 /// ```
 pub fn reconstruct(
+    op: &CodedExposure,
     coded: ArrayView2<'_, f32>,
-    mask: ArrayView3<'_, u8>,
     params: &FlexibleVoxelsParams,
 ) -> Result<(Video, FlexibleVoxelsInfo)> {
     params.validate()?;
-    check_mask_u8(&mask)?;
+    let mask = binary_mask(op, "flexible voxels")?;
+    let mask = mask.view();
     check_coded(coded, mask.shape())?;
     let layout = SlotLayout::from_mask(mask, "flexible voxels")?;
     let (py, px) = layout.period;

@@ -6,8 +6,8 @@
 //! | `flexible-voxels` | [`flexible_voxels`] | [`crate::shutter::Grid`] (Gupta et al. 2010) |
 //! | `p2c2` | [`p2c2`] | any; usually [`crate::shutter::random_binary_mask`] (Reddy et al. 2011) |
 //!
-//! Each takes the coded image and the mask, a parameter struct with [`Default`] that is validated before any
-//! work starts, and returns the video estimate `(T, H, W)` with an info struct. They are deterministic and never
+//! Each has the shape every solver of [`crate::solve`] has: the forward model ([`CodedExposure`]) and the
+//! coded image, a parameter struct with [`Default`] that is validated before any work starts, and returns the video estimate `(T, H, W)` with an info struct. They are deterministic and never
 //! print; the iterative one ([`p2c2`]) reports progress through an observer callback. [`flow`] is the dense
 //! optical flow both motion-aware baselines use, and [`wavelet`] the 2D Haar transform of P2C2.
 //!
@@ -17,8 +17,9 @@
 //! use codedcam::shutter::Shutter;
 //! let video = ndarray::Array3::<f32>::from_elem((4, 8, 8), 0.5);
 //! let mask = ThinOut { frames: 4, factor_y: 2, factor_x: 2 }.generate(8, 8, 0).unwrap();
-//! let coded = CodedExposure::from_binary(&mask).unwrap().apply(video.view()).unwrap();
-//! let (est, _info) = reconstruct(coded.view(), mask.view(), &ThinOutParams::default()).unwrap();
+//! let op = CodedExposure::from_binary(&mask).unwrap();
+//! let coded = op.apply(video.view()).unwrap();
+//! let (est, _info) = reconstruct(&op, coded.view(), &ThinOutParams::default()).unwrap();
 //! assert!(est.iter().all(|&v| (v - 0.5).abs() < 1e-6));
 //! ```
 
@@ -31,9 +32,10 @@ pub mod p2c2;
 pub mod thin_out;
 pub mod wavelet;
 
-use crate::video::check_finite;
+use crate::sensing::CodedExposure;
+use crate::video::{check_finite, BinaryMask};
 use crate::{Error, Result};
-use ndarray::{ArrayView2, ArrayView3};
+use ndarray::ArrayView2;
 
 /// How lattice samples are brought back to full resolution.
 ///
@@ -76,14 +78,13 @@ fn check_coded(coded: ArrayView2<'_, f32>, mask_shape: &[usize]) -> Result<()> {
     check_finite("coded image", coded)
 }
 
-/// Shape check shared by the mask-driven baselines.
-fn check_mask_u8(mask: &ArrayView3<'_, u8>) -> Result<()> {
-    if mask.is_empty() {
-        return Err(Error::shape(
+/// The binary mask of `op`, for the baselines that read a shutter's slot structure (`method` names the one
+/// asking, for the error).
+fn binary_mask(op: &CodedExposure, method: &str) -> Result<BinaryMask> {
+    op.binary().ok_or_else(|| {
+        Error::param(
             "mask",
-            "a non-empty (T, H, W) mask",
-            mask.shape(),
-        ));
-    }
-    Ok(())
+            format!("{method} needs a binary mask (thin-out or grid); this mask is real-valued"),
+        )
+    })
 }

@@ -23,7 +23,7 @@
 //! let video = ndarray::Array3::<f32>::from_elem((4, 16, 16), 0.5);
 //! let coded = op.apply(video.view()).unwrap();
 //! let params = P2c2Params { iterations: 30, rounds: 1, ..Default::default() };
-//! let (est, info) = reconstruct(coded.view(), &op, &params).unwrap();
+//! let (est, info) = reconstruct(&op, coded.view(), &params).unwrap();
 //! assert_eq!(est.dim(), (4, 16, 16));
 //! assert_eq!(info.rounds.len(), 1);
 //! ```
@@ -220,14 +220,14 @@ pub struct P2c2Info {
 /// use codedcam::baseline::p2c2::{reconstruct, P2c2Params};
 /// let op = codedcam::sensing::CodedExposure::from_binary(&ndarray::Array3::ones((2, 8, 8))).unwrap();
 /// let bad = ndarray::Array2::<f32>::zeros((8, 7));
-/// assert!(reconstruct(bad.view(), &op, &P2c2Params::default()).is_err());
+/// assert!(reconstruct(&op, bad.view(), &P2c2Params::default()).is_err());
 /// ```
 pub fn reconstruct(
-    coded: ArrayView2<'_, f32>,
     op: &CodedExposure,
+    coded: ArrayView2<'_, f32>,
     params: &P2c2Params,
 ) -> Result<(Video, P2c2Info)> {
-    reconstruct_with(coded, op, params, &mut |_| {})
+    reconstruct_with(op, coded, params, &mut |_| {})
 }
 
 /// Reconstructs a video from a coded image `I = A x` (see the [module docs](self)); `observer` is called after
@@ -239,12 +239,12 @@ pub fn reconstruct(
 /// let coded = op.apply(ndarray::Array3::<f32>::from_elem((3, 8, 8), 0.2).view()).unwrap();
 /// let mut calls = 0;
 /// let params = P2c2Params { iterations: 10, rounds: 1, ..Default::default() };
-/// reconstruct_with(coded.view(), &op, &params, &mut |_| calls += 1).unwrap();
+/// reconstruct_with(&op, coded.view(), &params, &mut |_| calls += 1).unwrap();
 /// assert_eq!(calls, 20);
 /// ```
 pub fn reconstruct_with(
-    coded: ArrayView2<'_, f32>,
     op: &CodedExposure,
+    coded: ArrayView2<'_, f32>,
     params: &P2c2Params,
     observer: &mut dyn FnMut(&P2c2Progress),
 ) -> Result<(Video, P2c2Info)> {

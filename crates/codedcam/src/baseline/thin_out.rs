@@ -19,10 +19,11 @@
 pub use crate::shutter::ThinOut;
 
 use super::lattice::SlotLayout;
-use super::{check_coded, check_mask_u8, Interpolation};
+use super::{binary_mask, check_coded, Interpolation};
+use crate::sensing::CodedExposure;
 use crate::video::Video;
 use crate::{Error, Result};
-use ndarray::{Array2, ArrayView2, ArrayView3, Axis};
+use ndarray::{Array2, ArrayView2, Axis};
 
 /// Parameters of the thin-out reconstruction.
 ///
@@ -60,20 +61,23 @@ pub struct ThinOutInfo {
 ///
 /// ```
 /// use codedcam::baseline::thin_out::{reconstruct, ThinOut, ThinOutParams};
+/// use codedcam::sensing::CodedExposure;
 /// use codedcam::shutter::Shutter;
 /// let mask = ThinOut { frames: 4, factor_y: 2, factor_x: 2 }.generate(6, 6, 0).unwrap();
+/// let op = CodedExposure::from_binary(&mask).unwrap();
 /// let coded = ndarray::Array2::<f32>::ones((6, 6));
-/// let (v, info) = reconstruct(coded.view(), mask.view(), &ThinOutParams::default()).unwrap();
+/// let (v, info) = reconstruct(&op, coded.view(), &ThinOutParams::default()).unwrap();
 /// assert_eq!(v.dim(), (4, 6, 6));
 /// assert_eq!((info.factor_y, info.factor_x), (2, 2));
-/// assert!(reconstruct(ndarray::Array2::<f32>::ones((6, 5)).view(), mask.view(), &ThinOutParams::default()).is_err());
+/// assert!(reconstruct(&op, ndarray::Array2::<f32>::ones((6, 5)).view(), &ThinOutParams::default()).is_err());
 /// ```
 pub fn reconstruct(
+    op: &CodedExposure,
     coded: ArrayView2<'_, f32>,
-    mask: ArrayView3<'_, u8>,
     params: &ThinOutParams,
 ) -> Result<(Video, ThinOutInfo)> {
-    check_mask_u8(&mask)?;
+    let mask = binary_mask(op, "thin-out")?;
+    let mask = mask.view();
     check_coded(coded, mask.shape())?;
     let layout = SlotLayout::from_mask(mask, "thin-out")?;
     let samples = layout.normalised(coded);

@@ -431,7 +431,7 @@ pub(crate) fn omp(
         }
         None => None,
     };
-    let (est, info) = patch_sparse::reconstruct(op.mask(), coded, dict, &settings.params(), obs)?;
+    let (est, info) = patch_sparse::reconstruct(op, coded, dict, &settings.params(), obs)?;
     Ok((est, info.elapsed.as_secs_f64()))
 }
 

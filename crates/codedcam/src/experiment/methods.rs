@@ -363,7 +363,7 @@ pub fn run_cell(
         }
         Method::FlexibleVoxels => {
             let params = flexible_voxels::FlexibleVoxelsParams::default();
-            flexible_voxels::reconstruct(coded.view(), mask.view(), &params)?.0
+            flexible_voxels::reconstruct(&op, coded.view(), &params)?.0
         }
         Method::P2c2 => {
             let params = p2c2::P2c2Params {
@@ -379,11 +379,11 @@ pub fn run_cell(
                 };
                 report(stage * p.iterations + p.iteration, total)
             };
-            p2c2::reconstruct_with(coded.view(), &op, &params, &mut obs)?.0
+            p2c2::reconstruct_with(&op, coded.view(), &params, &mut obs)?.0
         }
         Method::ThinOut => {
             let params = thin_out::ThinOutParams::default();
-            thin_out::reconstruct(coded.view(), mask.view(), &params)?.0
+            thin_out::reconstruct(&op, coded.view(), &params)?.0
         }
     };
     let (s, est) = score(&truth, est, start.elapsed().as_secs_f64())?;

@@ -91,6 +91,24 @@ impl CodedExposure {
         self.mask.view()
     }
 
+    /// The mask as 0/1 bytes when it is binary (every value 0 or 1), for the methods that read a shutter's
+    /// structure rather than only apply it (the thin-out and flexible-voxel baselines); `None` for a
+    /// real-valued (measured) mask.
+    ///
+    /// ```
+    /// use codedcam::sensing::CodedExposure;
+    /// let op = CodedExposure::from_binary(&ndarray::Array3::ones((2, 3, 4))).unwrap();
+    /// assert_eq!(op.binary().unwrap(), ndarray::Array3::<u8>::ones((2, 3, 4)));
+    /// let real = CodedExposure::new(ndarray::Array3::from_elem((2, 3, 4), 0.5)).unwrap();
+    /// assert!(real.binary().is_none());
+    /// ```
+    pub fn binary(&self) -> Option<BinaryMask> {
+        if first_where(self.mask.view(), |v| v != 0.0 && v != 1.0).is_some() {
+            return None;
+        }
+        Some(self.mask.mapv(|v| v as u8))
+    }
+
     /// Number of sub-frames `T`.
     ///
     /// ```

@@ -189,9 +189,10 @@ pub fn reconstruct_case(
 ) -> Result<(BenchReport, PatchSparseInfo)> {
     let t0 = std::time::Instant::now();
     let (mask, dict, coded) = case.build()?;
+    let op = CodedExposure::new(mask)?;
     let setup = t0.elapsed().as_secs_f64();
     let (_video, info) =
-        patch_sparse::reconstruct(mask.view(), coded.view(), &dict, &case.params, observer)?;
+        patch_sparse::reconstruct(&op, coded.view(), &dict, &case.params, observer)?;
     let seconds = info.elapsed.as_secs_f64();
     let gflops = info.correlation_flops / seconds / 1e9;
     Ok((

@@ -594,22 +594,14 @@ pub fn reconstruct(
     if tile.is_some() {
         check_tiling(solver)?;
     }
-    let binary = || {
-        mask.binary().ok_or_else(|| {
-            Error::param(
-                "mask",
-                format!(
-                    "{solver} needs a binary mask (thin-out or grid); this mask is real-valued"
-                ),
-            )
-        })
-    };
+    // The forward model every solver takes.
+    let op = mask.operator()?;
+    let op = &op;
     let (video, info) = match solver {
         Solver::Omp => {
             let dict = dict
                 .ok_or_else(|| Error::param("dict", "omp needs a dictionary of T x M x M atoms"))?;
             let params = options.patch_sparse();
-            let op = mask.operator()?;
             let obs = observer.map(|o| {
                 move |p: patch_sparse::Progress| {
                     o(SolverProgress {
@@ -621,16 +613,13 @@ pub fn reconstruct(
             });
             let obs_ref: Option<patch_sparse::Observer<'_>> = obs.as_ref().map(|f| f as _);
             let (v, info) = match tile {
-                None => patch_sparse::reconstruct(op.mask(), coded, dict, &params, obs_ref)?,
-                Some(t) => {
-                    patch_sparse::reconstruct_tile(op.mask(), coded, dict, &params, t, obs_ref)?
-                }
+                None => patch_sparse::reconstruct(op, coded, dict, &params, obs_ref)?,
+                Some(t) => patch_sparse::reconstruct_tile(op, coded, dict, &params, t, obs_ref)?,
             };
             (v, SolverInfo::Omp(info))
         }
         Solver::GapTv => {
             let params = options.gap_tv();
-            let op = mask.operator()?;
             let obs = observer.map(|o| {
                 move |r: gap_tv::IterationReport| {
                     o(SolverProgress {
@@ -642,21 +631,18 @@ pub fn reconstruct(
             });
             let obs_ref: Option<&(dyn Fn(gap_tv::IterationReport) + Sync)> =
                 obs.as_ref().map(|f| f as _);
-            let (v, info) = gap_tv::reconstruct(&op, coded, &params, obs_ref)?;
+            let (v, info) = gap_tv::reconstruct(op, coded, &params, obs_ref)?;
             (v, SolverInfo::GapTv(info))
         }
         Solver::ThinOut => {
-            let (v, info) =
-                thin_out::reconstruct(coded, binary()?.view(), &ThinOutParams::default())?;
+            let (v, info) = thin_out::reconstruct(op, coded, &ThinOutParams::default())?;
             (v, SolverInfo::ThinOut(info))
         }
         Solver::FlexibleVoxels => {
-            let (v, info) =
-                fv::reconstruct(coded, binary()?.view(), &FlexibleVoxelsParams::default())?;
+            let (v, info) = fv::reconstruct(op, coded, &FlexibleVoxelsParams::default())?;
             (v, SolverInfo::FlexibleVoxels(info))
         }
         Solver::P2c2 => {
-            let op = mask.operator()?;
             let mut obs = |p: &p2c2::P2c2Progress| {
                 if let Some(o) = observer {
                     o(SolverProgress {
@@ -669,11 +655,10 @@ pub fn reconstruct(
                     })
                 }
             };
-            let (v, info) = p2c2::reconstruct_with(coded, &op, &P2c2Params::default(), &mut obs)?;
+            let (v, info) = p2c2::reconstruct_with(op, coded, &P2c2Params::default(), &mut obs)?;
             (v, SolverInfo::P2c2(Box::new(info)))
         }
         Solver::GapTv3 => {
-            let op = mask.operator()?;
             let (params, wt, tv_iter) = options.gap_tv3();
             let mut prior = Tv3Denoiser::new(wt, tv_iter);
             let run = || -> Result<(Video, PnpInfo)> {
@@ -687,13 +672,12 @@ pub fn reconstruct(
                     }
                     std::ops::ControlFlow::Continue(())
                 };
-                pnp::reconstruct(&op, coded, &mut prior, &params, None, Some(&obs))
+                pnp::reconstruct(op, coded, &mut prior, &params, None, Some(&obs))
             };
             let (v, info) = with_threads(options.threads, run)?;
             (v, SolverInfo::GapTv3(info))
         }
         Solver::Desci | Solver::PnpDict => {
-            let op = mask.operator()?;
             let (warm, params, warm_start, stage) = if solver == Solver::Desci {
                 let (warm, params, _) = options.desci();
                 (warm, params, options.warm_start, "DeSCI low-rank")
@@ -725,7 +709,7 @@ pub fn reconstruct(
             let run = || -> Result<(Video, WarmStartInfo, PnpInfo)> {
                 let rest = params.iterations();
                 let (start, warm_info) =
-                    warm_start_video(&op, coded, &warm, warm_dict, &options, rest, observer)?;
+                    warm_start_video(op, coded, &warm, warm_dict, &options, rest, observer)?;
                 let done = warm_info.units;
                 let obs = |r: &pnp::PnpReport| {
                     if let Some(o) = observer {
@@ -738,7 +722,7 @@ pub fn reconstruct(
                     std::ops::ControlFlow::Continue(())
                 };
                 let (v, info) = pnp::reconstruct(
-                    &op,
+                    op,
                     coded,
                     prior.as_mut(),
                     &params,
@@ -833,7 +817,7 @@ fn warm_start_video(
                     });
                 }
             };
-            let (v, i) = patch_sparse::reconstruct(op.mask(), coded, dict, &params, Some(&obs))?;
+            let (v, i) = patch_sparse::reconstruct(op, coded, dict, &params, Some(&obs))?;
             Ok((v, info(WarmStart::Omp, i.patches, i.elapsed)))
         }
     }

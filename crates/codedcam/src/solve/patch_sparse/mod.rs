@@ -50,10 +50,11 @@
 use crate::cpu::Kernel;
 use crate::dict::Dictionary;
 use crate::patch::{check_shape, PatchGrid};
+use crate::sensing::CodedExposure;
 use crate::video::{check_finite, Video};
 use crate::{Error, Result};
 use driver::Problem;
-use ndarray::{Array3, ArrayView2, ArrayView3, ArrayViewMut3};
+use ndarray::{Array3, ArrayView2, ArrayViewMut3};
 use std::time::{Duration, Instant};
 
 mod driver;
@@ -315,33 +316,36 @@ pub struct PatchSparseInfo {
 /// ```
 pub type Observer<'a> = &'a (dyn Fn(Progress) + Sync);
 
-/// Reconstructs a video `(T, H, W)` from a coded image `(H, W)`, its mask `(T, H, W)` (binary or real-valued
-/// in `[0, 1]`) and a dictionary of `T × M × M` atoms.
+/// Reconstructs a video `(T, H, W)` from a coded image `(H, W)` taken through the forward model `op` (its
+/// mask `(T, H, W)`, binary or real-valued in `[0, 1]`, as every solver takes it) and a dictionary of
+/// `T × M × M` atoms.
 ///
 /// ```
 /// use codedcam::dict::Dictionary;
+/// use codedcam::sensing::CodedExposure;
 /// use codedcam::solve::{patch_sparse, PatchSparseParams};
 /// use ndarray::{Array2, Array3};
 /// // 2 sub-frames, 2x2 patches, 3 atoms; a mask open on frame 0 on the left column, frame 1 on the right.
 /// let atoms = Array2::from_shape_fn((3, 8), |(k, i)| ((k * 8 + i) % 5) as f32 + 1.0);
 /// let d = Dictionary::normalized(atoms, 2, 2).unwrap();
 /// let mask = Array3::from_shape_fn((2, 3, 3), |(t, _, x)| if (x % 2 == 0) == (t == 0) { 1.0 } else { 0.0 });
+/// let op = CodedExposure::new(mask).unwrap();
 /// let coded = Array2::from_elem((3, 3), 0.5);
-/// let (video, info) = patch_sparse::reconstruct(mask.view(), coded.view(), &d,
+/// let (video, info) = patch_sparse::reconstruct(&op, coded.view(), &d,
 ///     &PatchSparseParams::default(), None).unwrap();
 /// assert_eq!(video.dim(), (2, 3, 3));
 /// assert_eq!(info.patches, 4);
 /// assert!(video.iter().all(|v| v.is_finite()));
 /// ```
 pub fn reconstruct(
-    mask: ArrayView3<'_, f32>,
+    op: &CodedExposure,
     coded: ArrayView2<'_, f32>,
     dict: &Dictionary,
     params: &PatchSparseParams,
     observer: Option<Observer<'_>>,
 ) -> Result<(Video, PatchSparseInfo)> {
-    let mut out = Array3::zeros(mask.raw_dim());
-    let info = reconstruct_into(mask, coded, dict, params, observer, out.view_mut())?;
+    let mut out = Array3::zeros(op.mask().raw_dim());
+    let info = reconstruct_into(op, coded, dict, params, observer, out.view_mut())?;
     Ok((out, info))
 }
 
@@ -349,17 +353,18 @@ pub fn reconstruct(
 ///
 /// ```
 /// use codedcam::dict::Dictionary;
+/// use codedcam::sensing::CodedExposure;
 /// use codedcam::solve::{patch_sparse, PatchSparseParams};
 /// let d = Dictionary::normalized(ndarray::Array2::ones((2, 4)), 1, 2).unwrap();
-/// let mask = ndarray::Array3::<f32>::ones((1, 2, 2));
+/// let op = CodedExposure::new(ndarray::Array3::<f32>::ones((1, 2, 2))).unwrap();
 /// let coded = ndarray::Array2::<f32>::ones((2, 2));
 /// let mut out = ndarray::Array3::<f32>::zeros((1, 2, 2));
-/// patch_sparse::reconstruct_into(mask.view(), coded.view(), &d, &PatchSparseParams::default(), None,
+/// patch_sparse::reconstruct_into(&op, coded.view(), &d, &PatchSparseParams::default(), None,
 ///     out.view_mut()).unwrap();
 /// assert!((out[[0, 1, 1]] - 1.0).abs() < 1e-5);
 /// ```
 pub fn reconstruct_into(
-    mask: ArrayView3<'_, f32>,
+    op: &CodedExposure,
     coded: ArrayView2<'_, f32>,
     dict: &Dictionary,
     params: &PatchSparseParams,
@@ -367,7 +372,7 @@ pub fn reconstruct_into(
     out: ArrayViewMut3<'_, f32>,
 ) -> Result<PatchSparseInfo> {
     reconstruct_atoms_into(
-        mask,
+        op,
         coded,
         dict.atoms(),
         dict.frames(),
@@ -382,21 +387,22 @@ pub fn reconstruct_into(
 /// unit-norm (the columns of `A_p` are normalised anyway); it is checked for NaN and infinity.
 ///
 /// ```
+/// use codedcam::sensing::CodedExposure;
 /// use codedcam::solve::{patch_sparse, PatchSparseParams};
 /// let mut atoms = ndarray::Array2::<f32>::ones((2, 4));
-/// let mask = ndarray::Array3::<f32>::ones((1, 2, 2));
+/// let op = CodedExposure::new(ndarray::Array3::<f32>::ones((1, 2, 2))).unwrap();
 /// let coded = ndarray::Array2::<f32>::ones((2, 2));
 /// let mut out = ndarray::Array3::<f32>::zeros((1, 2, 2));
 /// let p = PatchSparseParams::default();
-/// assert!(patch_sparse::reconstruct_atoms_into(mask.view(), coded.view(), atoms.view(), 1, 2, &p, None,
+/// assert!(patch_sparse::reconstruct_atoms_into(&op, coded.view(), atoms.view(), 1, 2, &p, None,
 ///     out.view_mut()).is_ok());
 /// atoms[[1, 3]] = f32::NAN;
-/// assert!(patch_sparse::reconstruct_atoms_into(mask.view(), coded.view(), atoms.view(), 1, 2, &p, None,
+/// assert!(patch_sparse::reconstruct_atoms_into(&op, coded.view(), atoms.view(), 1, 2, &p, None,
 ///     out.view_mut()).is_err());
 /// ```
 #[allow(clippy::too_many_arguments)]
 pub fn reconstruct_atoms_into(
-    mask: ArrayView3<'_, f32>,
+    op: &CodedExposure,
     coded: ArrayView2<'_, f32>,
     atoms: ArrayView2<'_, f32>,
     frames: usize,
@@ -405,9 +411,7 @@ pub fn reconstruct_atoms_into(
     observer: Option<Observer<'_>>,
     out: ArrayViewMut3<'_, f32>,
 ) -> Result<PatchSparseInfo> {
-    run_atoms(
-        mask, coded, atoms, frames, patch, params, observer, out, None,
-    )
+    run_atoms(op, coded, atoms, frames, patch, params, observer, out, None)
 }
 
 /// Where a tile lies in the whole image, for [`reconstruct_tile`]: its top-left pixel `origin = (y, x)` and
@@ -448,6 +452,7 @@ impl Tile {
 ///
 /// ```
 /// use codedcam::dict::dct::dct3;
+/// use codedcam::sensing::CodedExposure;
 /// use codedcam::solve::patch_sparse::{reconstruct, reconstruct_tile, Tile};
 /// use codedcam::solve::PatchSparseParams;
 /// use ndarray::{s, Array2, Array3};
@@ -455,24 +460,25 @@ impl Tile {
 /// let mask = Array3::from_shape_fn((2, 12, 12), |(t, y, x)| ((t + y * 5 + x * 3) % 2) as f32);
 /// let coded = Array2::from_shape_fn((12, 12), |(y, x)| ((y * x) % 7) as f32 / 7.0);
 /// let p = PatchSparseParams::default();
-/// let (whole, _) = reconstruct(mask.view(), coded.view(), &d, &p, None).unwrap();
-/// // The core rows 4..8 (all columns) from the tile of rows 2..10 (halo 2).
+/// let op = CodedExposure::new(mask.clone()).unwrap();
+/// let (whole, _) = reconstruct(&op, coded.view(), &d, &p, None).unwrap();
+/// // The core rows 4..8 (all columns) from the tile of rows 2..10 (halo 2), with the tile's own operator.
 /// let tile = Tile { origin: (2, 0), image: (12, 12) };
-/// let (part, _) = reconstruct_tile(mask.slice(s![.., 2..10, ..]), coded.slice(s![2..10, ..]), &d, &p,
-///     &tile, None).unwrap();
+/// let tile_op = CodedExposure::new(mask.slice(s![.., 2..10, ..]).to_owned()).unwrap();
+/// let (part, _) = reconstruct_tile(&tile_op, coded.slice(s![2..10, ..]), &d, &p, &tile, None).unwrap();
 /// assert_eq!(part.slice(s![.., 2..6, ..]), whole.slice(s![.., 4..8, ..]));
 /// ```
 pub fn reconstruct_tile(
-    mask: ArrayView3<'_, f32>,
+    op: &CodedExposure,
     coded: ArrayView2<'_, f32>,
     dict: &Dictionary,
     params: &PatchSparseParams,
     tile: &Tile,
     observer: Option<Observer<'_>>,
 ) -> Result<(Video, PatchSparseInfo)> {
-    let mut out = Array3::zeros(mask.raw_dim());
+    let mut out = Array3::zeros(op.mask().raw_dim());
     let info = run_atoms(
-        mask,
+        op,
         coded,
         dict.atoms(),
         dict.frames(),
@@ -487,7 +493,7 @@ pub fn reconstruct_tile(
 
 #[allow(clippy::too_many_arguments)]
 fn run_atoms(
-    mask: ArrayView3<'_, f32>,
+    op: &CodedExposure,
     coded: ArrayView2<'_, f32>,
     atoms: ArrayView2<'_, f32>,
     frames: usize,
@@ -500,6 +506,8 @@ fn run_atoms(
     let start = Instant::now();
     let params = params.validate()?;
     let p = params.params();
+    // The operator holds a finite mask with values in [0, 1] (checked when it was built).
+    let mask = op.mask();
     let (t, h, w) = mask.dim();
     if frames == 0 || patch == 0 {
         return Err(Error::param(
@@ -539,16 +547,6 @@ fn run_atoms(
         return Err(Error::param(
             "patch",
             format!("the patch size {patch} is larger than the image ({h} x {w})"),
-        ));
-    }
-    check_finite("mask", mask)?;
-    if let Some((idx, v)) = mask
-        .indexed_iter()
-        .find(|&(_, &v)| !(0.0..=1.0).contains(&v))
-    {
-        return Err(Error::param(
-            "mask",
-            format!("mask values must lie in [0, 1]; found {v} at (t, y, x) = {idx:?}"),
         ));
     }
     check_finite("coded image", coded)?;
