@@ -681,7 +681,7 @@ pub fn reconstruct(
         });
         let obs = joint_obs.as_ref().map(|f| f as &(dyn Fn(usize) + Sync));
         let refine_run = || refine(colour.bayer, mask, coded, video.view(), &colour.joint, obs);
-        video = method::with_threads(options.threads, refine_run)?;
+        video = crate::parallel::with_threads(options.threads, refine_run)??;
     }
     if options.clip {
         video.mapv_inplace(|v| v.clamp(0.0, 1.0));

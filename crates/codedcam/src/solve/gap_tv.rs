@@ -263,15 +263,8 @@ pub fn reconstruct_into(
         ));
     }
     check_finite("coded image", coded)?;
-    let mut run = || -> Result<GapTvInfo> { gap_loop(op, coded, p, observer, &mut out, start) };
-    match p.threads {
-        None => run(),
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| Error::param("threads", format!("cannot start {n} threads: {e}")))?
-            .install(run),
-    }
+    let run = || -> Result<GapTvInfo> { gap_loop(op, coded, p, observer, &mut out, start) };
+    crate::parallel::with_threads(p.threads, run)?
 }
 
 fn gap_loop(

@@ -24,6 +24,7 @@ use crate::baseline::flexible_voxels::{self as fv, FlexibleVoxelsInfo, FlexibleV
 use crate::baseline::p2c2::{self, P2c2Info, P2c2Params};
 use crate::baseline::thin_out::{self, ThinOutInfo, ThinOutParams};
 use crate::dict::Dictionary;
+use crate::parallel::with_threads;
 use crate::sensing::Mask;
 use crate::video::Video;
 use crate::{Error, Result};
@@ -547,21 +548,6 @@ pub const PNP_DICT_SCHEDULE: [(f32, usize); 3] = [(6.0, 5), (3.0, 5), (1.5, 5)];
 /// Observer of [`SolverProgress`]; called from worker threads.
 pub type SolverObserver<'a> = &'a (dyn Fn(SolverProgress) + Sync);
 
-/// Runs `f` on a pool of `threads` threads (`None`: the current pool).
-pub(crate) fn with_threads<R: Send>(
-    threads: Option<usize>,
-    f: impl FnOnce() -> Result<R> + Send,
-) -> Result<R> {
-    match threads {
-        None => f(),
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| Error::param("threads", format!("cannot start {n} threads: {e}")))?
-            .install(f),
-    }
-}
-
 /// Reconstructs a video `(T, H, W)` from a coded image `(H, W)` and its mask with `solver`; `dict` is
 /// OMP's dictionary (the caller picks a default, e.g. the built-in one for the mask's `T`). With `tile`,
 /// `mask` and `coded` are one tile of a larger image (see [`patch_sparse::reconstruct_tile`]); only local
@@ -674,7 +660,7 @@ pub fn reconstruct(
                 };
                 pnp::reconstruct(op, coded, &mut prior, &params, None, Some(&obs))
             };
-            let (v, info) = with_threads(options.threads, run)?;
+            let (v, info) = with_threads(options.threads, run)??;
             (v, SolverInfo::GapTv3(info))
         }
         Solver::Desci | Solver::PnpDict => {
@@ -731,7 +717,7 @@ pub fn reconstruct(
                 )?;
                 Ok((v, warm_info, info))
             };
-            let (v, warm_info, info) = with_threads(options.threads, run)?;
+            let (v, warm_info, info) = with_threads(options.threads, run)??;
             if solver == Solver::Desci {
                 (v, SolverInfo::Desci(warm_info, info))
             } else {

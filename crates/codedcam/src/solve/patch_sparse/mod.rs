@@ -557,7 +557,7 @@ fn run_atoms(
     };
 
     let kernel = Kernel::select(p.kernel)?;
-    let mut run = || -> Result<PatchSparseInfo> {
+    let run = || -> Result<PatchSparseInfo> {
         let problem = Problem::new(mask, coded, atoms, patch, p, kernel);
         let stats = problem.solve(&grid, observer, out.view_mut());
         let total_patches = grid.len();
@@ -573,14 +573,7 @@ fn run_atoms(
             kernel,
         })
     };
-    match p.threads {
-        None => run(),
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| Error::param("threads", format!("cannot start {n} threads: {e}")))?
-            .install(run),
-    }
+    crate::parallel::with_threads(p.threads, run)?
 }
 
 #[cfg(test)]
