@@ -1,6 +1,6 @@
 //! # codedcam-io
 //!
-//! File formats for [codedcam](codedcam): read videos, shutter masks and coded images from NumPy `.npy`,
+//! File formats for [codedcam]: read videos, shutter masks and coded images from NumPy `.npy`,
 //! folders of PNG frames, single PNG images, MATLAB v5 `.mat` files, MATLAB v7.3 `.mat` files (with the
 //! cargo feature `hdf5`), multi-page TIFF stacks and (with the cargo feature `ffmpeg`) video files; write
 //! `.npy`, TIFF stacks, PNG frames, single PNGs and animated GIFs.

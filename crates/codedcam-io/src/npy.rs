@@ -234,7 +234,7 @@ pub fn write<T: Element, S: Data<Elem = T>, D: Dimension>(
 /// Values per block written by [`write`].
 const WRITE_BLOCK: usize = 16 * 1024;
 
-/// Writes an [`Array`] as `.npy` in its own dtype (see [`write`]).
+/// Writes an [`Array`] as `.npy` in its own dtype (see [`fn@write`]).
 ///
 /// ```
 /// let dir = tempfile::tempdir().unwrap();

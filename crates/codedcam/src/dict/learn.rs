@@ -1,6 +1,6 @@
 //! From training videos to a dictionary in one call, with the parameters and defaults of the front ends (the
 //! command line's `train`, the Python package): patch sampling ([`training`](super::training)) then K-SVD
-//! ([`ksvd`](super::ksvd)).
+//! ([`ksvd`]).
 //!
 //! ```
 //! use codedcam::dict::learn::{learn, LearnSpec};

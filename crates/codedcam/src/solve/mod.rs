@@ -6,7 +6,7 @@
 //! * [`tv`]: the total-variation denoisers GAP-TV uses;
 //! * [`prior`]: priors as denoisers (2D and spatio-temporal TV, the nonlocal low-rank prior of DeSCI);
 //! * [`pnp`]: plug-and-play GAP and ADMM, which combine the operator with any prior;
-//! * [`bench`]: the reconstruction benchmark behind `codedcam bench reconstruct`.
+//! * [`mod@bench`]: the reconstruction benchmark behind `codedcam bench reconstruct`.
 //!
 //! Every solver takes a parameters struct (with `Default`, validated before any work), returns an info struct,
 //! reports progress through an optional `Sync` observer and never prints.
