@@ -314,19 +314,20 @@ fn read_up_to(f: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
 /// fields, a field's tuple and its shape tuple.
 const MAX_NESTING: usize = 4;
 
-/// Refuses a header whose brackets (outside quotes) nest deeper than [`MAX_NESTING`].
+/// Refuses a header whose brackets nest deeper than [`MAX_NESTING`]. Brackets inside quoted strings count too:
+/// telling a string from the rest needs Python's escapes (`\N{...}` runs to the next `}` and can hide a
+/// closing quote), and a guess that differs from npyz's parser let a header with 120 unquoted `[` through
+/// (found by fuzzing, `fuzz/regressions/calibration/`). No header numpy writes for a supported dtype has a
+/// bracket inside a string.
 fn precheck_nesting(path: &Path, text: &str) -> Result<()> {
-    let (mut depth, mut deepest, mut quote) = (0usize, 0usize, None::<char>);
+    let (mut depth, mut deepest) = (0usize, 0usize);
     for c in text.chars() {
-        match (quote, c) {
-            (Some(q), c) if c == q => quote = None,
-            (Some(_), _) => {}
-            (None, '\'' | '"') => quote = Some(c),
-            (None, '(' | '[' | '{') => {
+        match c {
+            '(' | '[' | '{' => {
                 depth += 1;
                 deepest = deepest.max(depth);
             }
-            (None, ')' | ']' | '}') => depth = depth.saturating_sub(1),
+            ')' | ']' | '}' => depth = depth.saturating_sub(1),
             _ => {}
         }
     }

@@ -202,6 +202,26 @@ fn corrupt_headers_are_decoding_errors() {
     assert_err(&npy::read(&p).unwrap_err(), ErrorKind::Decoding, &p);
 }
 
+/// Deep nesting is refused before npyz's header parser, whose time grows exponentially with the depth, even
+/// where a string escape hides it: `\N{...}` (a named character) runs to the next `}`, so the quote after
+/// `{{` does not end the string, and the `[` after the next quote are outside any string. A fuzzer found this
+/// header (inside a calibration folder): it took the parser minutes.
+#[test]
+fn nesting_hidden_by_a_string_escape_is_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("hostile.npy");
+    let deep = "[".repeat(120);
+    let text =
+        format!("{{'descr': '|u1', '\\N{{{{'$9, 8), }}  \"  cr': {deep}'|u1', 'shape': (2, 3), }}");
+    assert!(text.contains("\\N{{'$9, 8), }  \"  cr': [[[["), "{text}");
+    std::fs::write(&p, with_header(&text, &[0u8; 6])).unwrap();
+    let e = npy::read(&p).unwrap_err();
+    assert_err(&e, ErrorKind::Decoding, &p);
+    // Refused by the nesting check (before the parser, which would have said "corrupt .npy header" after
+    // minutes).
+    assert!(e.to_string().contains("nest 122 deep"), "{e}");
+}
+
 #[test]
 fn absurd_shapes_are_limits_errors_without_allocating() {
     let dir = tempfile::tempdir().unwrap();
