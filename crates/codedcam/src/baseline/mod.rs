@@ -6,10 +6,11 @@
 //! | `flexible-voxels` | [`flexible_voxels`] | [`crate::shutter::Grid`] (Gupta et al. 2010) |
 //! | `p2c2` | [`p2c2`] | any; usually [`crate::shutter::random_binary_mask`] (Reddy et al. 2011) |
 //!
-//! Each has the shape every solver of [`crate::solve`] has: the forward model ([`CodedExposure`]) and the
-//! coded image, a parameter struct with [`Default`] that is validated before any work starts, and returns the video estimate `(T, H, W)` with an info struct. They are deterministic and never
-//! print; the iterative one ([`p2c2`]) reports progress through an observer callback. [`flow`] is the dense
-//! optical flow both motion-aware baselines use, and [`wavelet`] the 2D Haar transform of P2C2.
+//! Each has the shape every solver of [`crate::solve`] has: the forward model ([`CodedExposure`]) and the coded
+//! image, a parameter struct with [`Default`] that is validated before any work starts, and returns the video
+//! estimate `(T, H, W)` with an info struct. They are deterministic and never print; the iterative one ([`p2c2`])
+//! reports progress through an observer callback. [`flow`] is the dense optical flow both motion-aware baselines
+//! use, and [`wavelet`] the 2D Haar transform of P2C2.
 //!
 //! ```
 //! use codedcam::baseline::thin_out::{reconstruct, ThinOut, ThinOutParams};

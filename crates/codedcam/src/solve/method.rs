@@ -581,8 +581,7 @@ pub fn reconstruct(
         check_tiling(solver)?;
     }
     // The forward model every solver takes.
-    let op = mask.operator()?;
-    let op = &op;
+    let op = &mask.operator()?;
     let (video, info) = match solver {
         Solver::Omp => {
             let dict = dict

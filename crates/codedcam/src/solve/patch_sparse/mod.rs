@@ -444,11 +444,11 @@ impl Tile {
 
 /// Reconstructs one tile of a larger image on its own, with the whole image's patch grid (see
 /// [`PatchGrid::within`]): `op` is the operator of the tile's part `(T, h, w)` of the whole mask and `coded`
-/// `(h, w)` the tile's part of the coded image. Over the tile's core (the pixels at least [`Tile::halo`] away from a tile edge that is not
-/// an image edge) the result is bitwise the whole-image [`reconstruct`] estimate there, for any stride and
-/// any number of threads: every patch covering a core pixel lies in the tile, each patch is solved the same
-/// way, and overlaps are summed in an order fixed by the grid. Outside the core the values are those of the
-/// patches inside the tile only (0 where none covers a pixel).
+/// `(h, w)` the tile's part of the coded image. Over the tile's core (the pixels at least [`Tile::halo`] away from a
+/// tile edge that is not an image edge) the result is bitwise the whole-image [`reconstruct`] estimate there, for
+/// any stride and any number of threads: every patch covering a core pixel lies in the tile, each patch is solved
+/// the same way, and overlaps are summed in an order fixed by the grid. Outside the core the values are those of
+/// the patches inside the tile only (0 where none covers a pixel).
 ///
 /// ```
 /// use codedcam::dict::dct::dct3;
