@@ -7,7 +7,7 @@ use codedcam::dict::Dictionary;
 use codedcam::sensing::CodedExposure;
 use codedcam::solve::patch_sparse::{reconstruct, reconstruct_tile, Tile};
 use codedcam::solve::{PatchSparseParams, SensingPath};
-use ndarray::{s, Array2, Array3};
+use ndarray::{s, Array2, Array3, ArrayView3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -17,8 +17,9 @@ fn rng(seed: u64) -> ChaCha8Rng {
 
 /// The single-bump masks and Gaussian dictionaries of the library's benchmark helpers.
 /// The forward model of `mask`, as the solvers take it.
-fn op(mask: &Array3<f32>) -> CodedExposure {
-    CodedExposure::new(mask.clone()).unwrap()
+/// The operator of a mask or of a tile's slice of it (one copy either way).
+fn op(mask: ArrayView3<'_, f32>) -> CodedExposure {
+    CodedExposure::new(mask.to_owned()).unwrap()
 }
 
 fn bump_mask(t: usize, h: usize, w: usize, l: usize, seed: u64) -> Array3<f32> {
@@ -89,7 +90,7 @@ fn check_tiles_with(
 ) {
     let (_, h, w) = mask.dim();
     let coded = coded_of(mask, 3);
-    let (whole, _) = reconstruct(&op(mask), coded.view(), dict, params, None).unwrap();
+    let (whole, _) = reconstruct(&op(mask.view()), coded.view(), dict, params, None).unwrap();
     let halo = dict.patch() - 1;
     let ys: Vec<usize> = std::iter::once(0)
         .chain(cuts_y.iter().copied())
@@ -109,7 +110,7 @@ fn check_tiles_with(
                 image: (h, w),
             };
             let (est, _) = reconstruct_tile(
-                &op(&mask.slice(s![.., t0y..t1y, t0x..t1x]).to_owned()),
+                &op(mask.slice(s![.., t0y..t1y, t0x..t1x])),
                 coded.slice(s![t0y..t1y, t0x..t1x]),
                 dict,
                 params,
@@ -143,7 +144,7 @@ fn tiles_of_a_bump_mask_reconstruct_exactly_table_path() {
     let mask = bump_mask(6, 41, 57, 2, 1);
     let d = gaussian_dict(150, 6, 5, 2);
     let coded = coded_of(&mask, 3);
-    let (_, info) = reconstruct(&op(&mask), coded.view(), &d, &params(1), None).unwrap();
+    let (_, info) = reconstruct(&op(mask.view()), coded.view(), &d, &params(1), None).unwrap();
     assert!(matches!(info.sensing, SensingPath::Table { .. }));
     check_tiles(&mask, &d, &params(1), &[9, 20, 33], &[4, 30, 31]);
 }
@@ -171,7 +172,7 @@ fn a_tile_on_the_table_path_matches_a_whole_image_on_the_direct_path() {
     });
     let d = gaussian_dict(90, t, 4, 10);
     let coded = coded_of(&mask, 3);
-    let (_, whole) = reconstruct(&op(&mask), coded.view(), &d, &params(1), None).unwrap();
+    let (_, whole) = reconstruct(&op(mask.view()), coded.view(), &d, &params(1), None).unwrap();
     assert_eq!(whole.sensing, SensingPath::Direct);
     check_tiles(&mask, &d, &params(1), &[12], &[8, 17]);
 }
@@ -196,7 +197,7 @@ fn a_tile_must_fit_in_its_image() {
         image: (20, 20),
     };
     let e = reconstruct_tile(
-        &op(&mask.slice(sub).to_owned()),
+        &op(mask.slice(sub)),
         coded.slice(s![0..10, 0..10]),
         &d,
         &params(1),
