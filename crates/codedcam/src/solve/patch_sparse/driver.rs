@@ -345,6 +345,10 @@ impl<'a> Problem<'a> {
             #[cfg(not(target_arch = "x86_64"))]
             let half_sweep = false;
             if half_sweep && self.isa == Isa::Avx2 {
+                // ‖r‖ of each active patch, once per sweep rather than once per block.
+                for (ai, &p) in s.active.iter().enumerate() {
+                    s.rn[ai] = s.rnorm[p as usize].max(0.0).sqrt() as f32;
+                }
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: `half` is only built for the AVX2 kernel when AVX2 and FMA were checked.
                 unsafe {
@@ -358,7 +362,7 @@ impl<'a> Problem<'a> {
                             sinvn: &s.sinvn,
                             smax: &s.smax,
                             sinv16: &[],
-                            rn: &[],
+                            rn: &s.rn,
                         },
                         &mut s.best,
                         &mut s.bup,
@@ -615,7 +619,7 @@ pub(crate) struct Scratch {
     sinv16: LineBuf<u16>,
     /// The largest `√invn` of each (block, patch), `[block][patch]`, filled with `sinvn` or `sinv16`.
     smax: Vec<f32>,
-    /// `‖r‖` per active patch (the AVX512-FP16 sweep).
+    /// `‖r‖` per active patch (the AVX512-FP16 and AVX2 half-precision sweeps).
     rn: Vec<f32>,
     /// Per active patch, the largest approximate normalised correlation of the block in use, in half
     /// precision and in f32 (the AVX512-FP16 sweep; padded to whole vectors).

@@ -27,7 +27,7 @@ pub(crate) struct HalfInputs<'a> {
     pub(crate) smax: &'a [f32],
     /// The square roots in half precision, `[block][patch][lane]` (AVX512-FP16 only, else empty).
     pub(crate) sinv16: &'a [u16],
-    /// `‖r‖` of the active patches (AVX512-FP16 only, else empty).
+    /// `‖r‖` of the active patches, `[active]` (the AVX512-FP16 and AVX2 sweeps, else empty).
     pub(crate) rn: &'a [f32],
 }
 
