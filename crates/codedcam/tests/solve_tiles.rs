@@ -15,13 +15,12 @@ fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
 
-/// The single-bump masks and Gaussian dictionaries of the library's benchmark helpers.
-/// The forward model of `mask`, as the solvers take it.
-/// The operator of a mask or of a tile's slice of it (one copy either way).
+/// The forward model of a mask or of a tile's slice of it, as the solvers take it (one copy either way).
 fn op(mask: ArrayView3<'_, f32>) -> CodedExposure {
     CodedExposure::new(mask.to_owned()).unwrap()
 }
 
+/// The single-bump masks and Gaussian dictionaries of the library's benchmark helpers.
 fn bump_mask(t: usize, h: usize, w: usize, l: usize, seed: u64) -> Array3<f32> {
     codedcam::solve::bench::random_bump_mask(t, h, w, l, seed)
 }
