@@ -4,7 +4,7 @@
 //! patch grid.
 
 use super::filter::Acc16;
-use super::filter::{HalfBuffers, HalfInputs};
+use super::filter::{HalfBuffers, HalfInputs, Norms};
 use super::kernels::{axpy, prefetch, Isa, Pass, Roots};
 use super::table::{LineBuf, Rows};
 use super::{NeverOpen, Observer, Progress, SensingPath, StopRule, BK, MIN_COLUMN_NORM_SQ};
@@ -344,32 +344,39 @@ impl<'a> Problem<'a> {
             let half_sweep = !first && !half.is_empty();
             #[cfg(not(target_arch = "x86_64"))]
             let half_sweep = false;
-            if half_sweep && self.isa == Isa::Avx2 {
+            // The AVX2 filter also runs the first sweep, bounding the column norms from its table.
+            if !half.is_empty() && self.isa == Isa::Avx2 {
                 // ‖r‖ of each active patch, once per sweep rather than once per block.
                 for (ai, &p) in s.active.iter().enumerate() {
                     s.rn[ai] = s.rnorm[p as usize].max(0.0).sqrt() as f32;
                 }
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: `half` is only built for the AVX2 kernel when AVX2 and FMA were checked.
-                unsafe {
-                    pass.run_avx2_half(
-                        HalfInputs {
-                            half,
-                            r16: &[],
-                            offs_act: &[],
-                            rnorm: &s.rnorm,
-                            invn: &s.invn,
-                            sinvn: &s.sinvn,
-                            smax: &s.smax,
-                            sinv16: &[],
-                            rn: &s.rn,
-                        },
-                        &mut s.best,
-                        &mut s.bup,
-                        &mut s.lb,
-                        &mut s.cands,
-                    )
+                let h = HalfInputs {
+                    half,
+                    r16: &[],
+                    offs_act: &[],
+                    rnorm: &s.rnorm,
+                    sinvn: &[],
+                    smax: &[],
+                    sinv16: &[],
+                    rn: &s.rn,
                 };
+                let norms = Norms {
+                    invn: &mut s.invn,
+                    lazy: Some((&mut s.sinvn, &mut s.kap)),
+                };
+                let (best, bup, lb, cands) = (&mut s.best, &mut s.bup, &mut s.lb, &mut s.cands);
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `half` is only built for the AVX2 kernel when AVX2 and FMA were checked; the
+                // first sweep comes before any other.
+                unsafe {
+                    if first {
+                        pass.run_avx2_half::<true>(h, norms, best, bup, lb, cands)
+                    } else {
+                        pass.run_avx2_half::<false>(h, norms, best, bup, lb, cands)
+                    }
+                };
+                #[cfg(not(target_arch = "x86_64"))]
+                let _ = (h, norms, best, bup, lb, cands);
             } else if half_sweep {
                 #[cfg(target_arch = "x86_64")]
                 if fp16 {
@@ -392,12 +399,12 @@ impl<'a> Problem<'a> {
                                 r16: &s.r16,
                                 offs_act: &s.offs_act,
                                 rnorm: &s.rnorm,
-                                invn: &s.invn,
                                 sinvn: &s.sinvn,
                                 smax: &s.smax,
                                 sinv16: &s.sinv16,
                                 rn: &s.rn,
                             },
+                            &mut s.invn,
                             &mut s.best,
                             &mut s.bup,
                             &mut s.lb,
@@ -418,12 +425,12 @@ impl<'a> Problem<'a> {
                                 r16: &[],
                                 offs_act: &[],
                                 rnorm: &s.rnorm,
-                                invn: &s.invn,
                                 sinvn: &s.sinvn,
                                 smax: &s.smax,
                                 sinv16: &[],
                                 rn: &[],
                             },
+                            &mut s.invn,
                             &mut s.best,
                             &mut s.bup,
                             &mut s.lb,
@@ -613,8 +620,12 @@ pub(crate) struct Scratch {
     best: Vec<(f32, u32)>,
     /// Inverse squared column norms `1/ν²`, `[block][patch][lane]` (0 for invisible or selected atoms).
     invn: LineBuf<f32>,
-    /// `√invn`, filled after the first sweep for the half-precision sweeps.
+    /// `√invn`, filled after the first sweep for the half-precision sweeps; with the AVX2 filter an upper
+    /// bound on it where `kap` is not 1.
     sinvn: LineBuf<f32>,
+    /// With the AVX2 filter, `κ` per (block, patch), `[block][patch]`: `κ·sinvn ≤ √invn`, 1 where `invn` and
+    /// `sinvn` are exact ([`Norms`]).
+    kap: Vec<f32>,
     /// `√invn` in half precision (the AVX512-FP16 sweep, instead of `sinvn`).
     sinv16: LineBuf<u16>,
     /// The largest `√invn` of each (block, patch), `[block][patch]`, filled with `sinvn` or `sinv16`.
@@ -672,6 +683,14 @@ impl Scratch {
                 } if !half.is_empty() => LineBuf::<f32>::zeroed(g * pb.nb * BK),
                 _ => LineBuf::default(),
             },
+            kap: match pb.rows {
+                Rows::Table {
+                    ref half,
+                    fp16: false,
+                    ..
+                } if !half.is_empty() && pb.isa == Isa::Avx2 => vec![0f32; g * pb.nb],
+                _ => Vec::new(),
+            },
             sinv16: match pb.rows {
                 Rows::Table {
                     ref half,
@@ -684,7 +703,9 @@ impl Scratch {
             out16: vec![0; g.next_multiple_of(16)],
             out32: vec![0.0; g.next_multiple_of(16)],
             smax: match pb.rows {
-                Rows::Table { ref half, .. } if !half.is_empty() => vec![0f32; g * pb.nb],
+                Rows::Table { ref half, .. } if !half.is_empty() && pb.isa != Isa::Avx2 => {
+                    vec![0f32; g * pb.nb]
+                }
                 _ => Vec::new(),
             },
             g,

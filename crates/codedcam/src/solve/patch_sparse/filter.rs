@@ -3,7 +3,7 @@
 //! phase 2 recomputes exactly in f32, in block order, only the blocks that may hold the best atom, so the
 //! selected atoms, and the result, are bitwise those of the f32 kernel.
 
-use super::kernels::{block_correlations, prefetch, update_best, Pass};
+use super::kernels::{block_correlations, inverse_norms, prefetch, sqrt_max, update_best, Pass};
 use super::BK;
 use rayon::prelude::*;
 
@@ -19,9 +19,7 @@ pub(crate) struct HalfInputs<'a> {
     pub(crate) offs_act: &'a [u32],
     /// Squared residual norms.
     pub(crate) rnorm: &'a [f64],
-    /// Inverse squared column norms.
-    pub(crate) invn: &'a [f32],
-    /// Their square roots.
+    /// The square roots of the inverse squared column norms (the AVX-512 f16 sweep, else empty).
     pub(crate) sinvn: &'a [f32],
     /// The largest square root per (block, patch).
     pub(crate) smax: &'a [f32],
@@ -29,6 +27,15 @@ pub(crate) struct HalfInputs<'a> {
     pub(crate) sinv16: &'a [u16],
     /// `‖r‖` of the active patches, `[active]` (the AVX512-FP16 and AVX2 sweeps, else empty).
     pub(crate) rn: &'a [f32],
+}
+
+/// The column norms phase 2 scores with: `invn` (`1/q`), and for the AVX2 filter, whose first sweep only
+/// bounds the norms, the bounds `sinvn` (`s ≥ 1/√q`, `[block][patch][lane]`) and `kap` (`κ·s ≤ 1/√q`,
+/// `[block][patch]`) that it completes: where `kap` is 1, `invn` is exact and `sinvn` is `√invn`.
+pub(crate) struct Norms<'a> {
+    pub(crate) invn: &'a mut [f32],
+    /// `(sinvn, kap)` (the AVX2 filter), or `None` when `invn` is exact everywhere.
+    pub(crate) lazy: Option<(&'a mut [f32], &'a mut [f32])>,
 }
 
 /// The per-thread buffers of a half-precision sweep (all but `cands` only for the AVX512-FP16 one).
@@ -118,6 +125,7 @@ impl Pass<'_> {
     pub(crate) unsafe fn run_avx512_half<const FP16: bool>(
         &self,
         h: HalfInputs<'_>,
+        invn: &mut [f32],
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
@@ -131,27 +139,35 @@ impl Pass<'_> {
             // SAFETY: AVX-512F is enabled on this function; the rows are checked above.
             unsafe { self.bounds_f16(&h, bup, lb) };
         }
-        self.exact_candidates(&h, best, bup, lb, fp.cands);
+        let norms = Norms { invn, lazy: None };
+        self.exact_candidates(norms, best, bup, lb, fp.cands);
     }
-    /// A later sweep of the AVX2 kernel with the bfloat16 filter: phase 1 ([`Pass::bounds_bf16_avx2`]),
-    /// then phase 2 as for the AVX-512 filters ([`Pass::run_avx512_half`]).
+    /// A sweep of the AVX2 kernel with the bfloat16 filter: phase 1 ([`Pass::bounds_bf16_avx2`]), then
+    /// phase 2 as for the AVX-512 filters ([`Pass::run_avx512_half`]), which also completes the exact norms
+    /// of the blocks it recomputes. `FIRST`: the first sweep, which only bounds the norms (`norms.lazy`
+    /// must be given).
     ///
     /// # Safety
     /// AVX2 and FMA must be available.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    pub(crate) unsafe fn run_avx2_half(
+    pub(crate) unsafe fn run_avx2_half<const FIRST: bool>(
         &self,
         h: HalfInputs<'_>,
+        mut norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
         let (bup, lb) = self.half_sweep_buffers(h.half, bup, lb);
+        let (sinvn, kap) = norms
+            .lazy
+            .as_mut()
+            .expect("the AVX2 filter bounds the norms itself");
         // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_bf16_avx2(&h, bup, lb) };
-        self.exact_candidates(&h, best, bup, lb, cands);
+        unsafe { self.bounds_bf16_avx2::<FIRST>(h.half, h.rn, sinvn, kap, bup, lb) };
+        self.exact_candidates(norms, best, bup, lb, cands);
     }
 
     /// The bounds of the active patches, `bup` `[block][active]` and `lb` (zeroed), after checking that every
@@ -184,14 +200,14 @@ impl Pass<'_> {
     #[inline(always)]
     fn exact_candidates(
         &self,
-        h: &HalfInputs<'_>,
+        norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &[f32],
         lb: &[f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
         let n = self.n;
-        let invn = h.invn;
+        let Norms { invn, mut lazy } = norms;
         let (na, nb) = (self.active.len(), self.nb);
         // The candidates (block, active patch), block by block: each patch still sees its blocks in
         // increasing order, as the f32 kernel does. The rows of the one after the current are prefetched
@@ -223,8 +239,24 @@ impl Pass<'_> {
             let offs = &self.offs[p * n..(p + 1) * n];
             let r = &self.r[p * n..(p + 1) * n];
             let slice = &self.blocks[b * self.bstride..(b + 1) * self.bstride];
-            let inv_base = (b * self.g + p) * BK;
-            let (a, _) = block_correlations::<true, false, BK>(slice, offs, r);
+            let bp = b * self.g + p;
+            let inv_base = bp * BK;
+            let a = match &mut lazy {
+                // The block's norms are only bounded: computed now, exactly as the first sweep of the f32
+                // kernel computes them (the norms do not depend on the residual; any lane width gives
+                // the same values), and kept for the later sweeps.
+                Some((sinvn, kap)) if kap[bp] != 1.0 => {
+                    let (a, q) = block_correlations::<true, true, 16>(slice, offs, r);
+                    let inv: &mut [f32; BK] = (&mut invn[inv_base..inv_base + BK])
+                        .try_into()
+                        .expect("norm block");
+                    inverse_norms(&q, inv);
+                    sqrt_max(inv, &mut sinvn[inv_base..inv_base + BK]);
+                    kap[bp] = 1.0;
+                    a
+                }
+                _ => block_correlations::<true, false, BK>(slice, offs, r).0,
+            };
             let inv: &[f32; BK] = invn[inv_base..inv_base + BK]
                 .try_into()
                 .expect("norm block");

@@ -21,8 +21,9 @@ pub(crate) enum Rows {
     /// `table[((b·n + j)·P + pattern)·BK + lane]`.
     Table {
         table: LineBuf<f32>,
-        /// The same table in IEEE half precision (AVX-512 only, else empty): later sweeps read it to skip
-        /// the blocks that cannot hold a better atom, and recompute the others exactly from `table`.
+        /// The same table in IEEE half precision (AVX-512) or bfloat16 (AVX2), else empty: the filtered
+        /// sweeps (the later ones, and with AVX2 the first too) read it to skip the blocks that cannot hold
+        /// a better atom, and recompute the others exactly from `table`.
         half: LineBuf<u16>,
         /// Whether the later sweeps may also multiply in half precision (AVX512-FP16 detected and the table's
         /// values small enough that no half-precision sum can overflow).
@@ -125,7 +126,7 @@ impl<'a> Problem<'a> {
                         }
                     }
                 });
-            let half = to_half(&table, Isa::of(kernel));
+            let half = to_half(&table, n, Isa::of(kernel));
             let fp16 = !half.is_empty() && kernel == Kernel::Fp16 && fp16_allowed(&table, n, np);
             Rows::Table {
                 table,
@@ -171,14 +172,20 @@ impl<'a> Problem<'a> {
     }
 }
 
-/// The table in half precision for the filter of `isa` ([`super::kernels::to_half`]), or empty when no
-/// half-precision sweep is used (the portable kernel, `CODEDCAM_NO_HALF` set, or a value too large).
-fn to_half(table: &[f32], isa: Isa) -> LineBuf<u16> {
+/// The table (rows of `n` values per patch) in half precision for the filter of `isa`
+/// ([`super::kernels::to_half`]), or empty when no half-precision sweep is used (the portable kernel,
+/// `CODEDCAM_NO_HALF` set, or a value too large).
+fn to_half(table: &[f32], n: usize, isa: Isa) -> LineBuf<u16> {
     if isa == Isa::Scalar || std::env::var_os("CODEDCAM_NO_HALF").is_some() {
         return LineBuf::default();
     }
-    // Every value must have a finite half-precision (bfloat16 for AVX2) image, or the bounds are void.
-    let limit = if isa == Isa::Avx2 { 3.0e38 } else { 6.0e4 };
+    // Every value must have a finite half-precision image, or the bounds are void; with AVX2 (bfloat16) the
+    // first sweep also sums the squares of `n` values in f32, which must stay finite (below 2¹²⁰).
+    let limit = if isa == Isa::Avx2 {
+        2f32.powi(60) / (n.max(1) as f32).sqrt()
+    } else {
+        6.0e4
+    };
     let amax = table
         .par_chunks(1 << 16)
         .map(|c| c.iter().fold(0f32, |a, &v| a.max(v.abs())))

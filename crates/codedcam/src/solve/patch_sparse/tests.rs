@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 /// The kernels to test: every one this processor supports. A kernel named in `CODEDCAM_TEST_KERNELS`
 /// (e.g. `avx512,fp16`, as a CI job on such a host sets it) that this processor lacks fails the test
 /// instead of being skipped.
-fn kernels_under_test() -> Vec<Kernel> {
+pub(super) fn kernels_under_test() -> Vec<Kernel> {
     if let Ok(list) = std::env::var("CODEDCAM_TEST_KERNELS") {
         let wanted = Kernel::parse_list(&list).expect("CODEDCAM_TEST_KERNELS");
         for k in wanted {
@@ -171,4 +171,96 @@ fn fp16_margins_cover_the_rounding() {
     assert!(fp16_margins(49, 7).0 < fp16_margins(121, 7).0);
     assert!(fp16_margins(49, 7).0 < fp16_margins(49, 1).0);
     assert!(fp16_margins(49, 7).0 < fp16_margins(49, 49).0);
+}
+
+/// The filters stay exact where the column norms sit at the visibility threshold: every other block of the
+/// 500 atoms (the last one partly empty) holds atoms of one voxel plus noise so faint that, in the patches
+/// whose pixels miss the voxel's sub-frame (most), the column's squared norm falls within a few per cent of
+/// [`MIN_COLUMN_NORM_SQ`](super::MIN_COLUMN_NORM_SQ), on both sides; such atoms score like any other (the
+/// scores are normalised), so they may be selected. The reconstruction with each filter is bitwise that of the
+/// exact kernel. (The filters' absolute margin, `‖r‖·2⁻¹⁸` over a column norm near `10⁻⁵`, makes every
+/// block with such a column a candidate, so this checks the whole sweep there; the first sweep's bounds
+/// themselves are checked lane by lane in `kernels::avx2`.)
+#[test]
+fn half_precision_filters_are_exact_at_the_norm_threshold() {
+    if std::env::var_os("CODEDCAM_NO_HALF").is_some() {
+        println!("CODEDCAM_NO_HALF is set: no half-precision table is built, nothing to compare");
+        return;
+    }
+    let (t, h, w, m, bump, k) = (8, 16, 19, 5, 3, 500);
+    let n = m * m;
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let min = super::MIN_COLUMN_NORM_SQ as f64;
+    let mut atoms = Array2::<f32>::zeros((k, t * n));
+    for (a, mut row) in atoms.outer_iter_mut().enumerate() {
+        if (a / super::BK).is_multiple_of(2) {
+            row.iter_mut()
+                .for_each(|v| *v = rng.random_range(-1.0f32..1.0));
+        } else {
+            // Noise whose coded column over n pixels of `bump` sub-frames has a squared norm near the
+            // threshold: n·bump·σ²/3 (uniform on [−σ, σ]) ≈ MIN·10^±0.02, and the voxel in the first
+            // sub-frame, which only one bump position in T − L + 1 sees.
+            let sigma = (3.0 * min / (n * bump) as f64 * 10f64.powf(rng.random_range(-0.02..0.02)))
+                .sqrt() as f32;
+            row.iter_mut()
+                .for_each(|v| *v = sigma * rng.random_range(-1.0f32..1.0));
+            row[rng.random_range(0..n)] = 1.0;
+        }
+    }
+    let dict = crate::dict::Dictionary::normalized(atoms, t, m).unwrap();
+    let mask = crate::solve::bench::random_bump_mask(t, h, w, bump, 22);
+    let coded = Array2::from_shape_simple_fn((h, w), || 2.0 * rng.random::<f32>());
+    // How many (patch, atom) columns lie within 5 % of the threshold, below and above it.
+    let grid = PatchGrid::new(h, w, m, 1).unwrap();
+    let (mut below, mut above) = (0, 0);
+    for i in 0..grid.len() {
+        let (y0, x0) = grid.position(i);
+        for a in 0..k {
+            let atom = dict.atom(a);
+            let q: f64 = (0..n)
+                .map(|j| {
+                    let (y, x) = (y0 + j / m, x0 + j % m);
+                    let v: f64 = (0..t)
+                        .map(|ti| (mask[[ti, y, x]] * atom[ti * n + j]) as f64)
+                        .sum();
+                    v * v
+                })
+                .sum();
+            if (q / min - 1.0).abs() < 0.05 {
+                if q > min {
+                    above += 1
+                } else {
+                    below += 1
+                }
+            }
+        }
+    }
+    assert!(below > 100 && above > 100, "{below} below, {above} above");
+    let c = Case {
+        mask,
+        coded,
+        dict,
+        m,
+    };
+    let mut compared = 0;
+    for kernel in kernels_under_test() {
+        if kernel == Kernel::Portable {
+            continue;
+        }
+        let (exact, _) = solve(&c, kernel, false, false);
+        for fp16 in [false, true] {
+            let (filtered, used) = solve(&c, kernel, true, fp16);
+            assert!(used >= 1, "{kernel}: the half-precision filter should run");
+            assert_eq!(
+                exact, filtered,
+                "{kernel} (fp16 {fp16}): the filter changed the result"
+            );
+        }
+        compared += 1;
+    }
+    if compared == 0 {
+        println!(
+            "no AVX2 + FMA on this machine: no half-precision filter runs, nothing to compare"
+        );
+    }
 }

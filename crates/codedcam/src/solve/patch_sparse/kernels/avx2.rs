@@ -7,7 +7,6 @@
 
 use super::{block_correlations, prefetch, update_best, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
-use crate::solve::patch_sparse::filter::HalfInputs;
 use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
 use core::arch::x86_64::*;
 
@@ -125,27 +124,38 @@ impl Pass<'_> {
     /// correlation by at most `u·Σ|r_j||a_j| + 2⁻¹³³·Σ|r_j| ≤ u·‖r‖·√q + 2⁻¹³³·√n·‖r‖`, and the f32 sums of `c̃`
     /// and of the exact `c` (any order, `n` terms) by `2nε·‖r‖·√q` more; the margins used,
     /// `‖r‖·(√q·2⁻⁷ + 2⁻¹⁸)`, are twice that for `n ≤ 1000` and cover the subnormal range. The rest is the
-    /// AVX-512 f16 filter's argument ([`Pass::run_avx512_half`]).
+    /// AVX-512 f16 filter's argument ([`Pass::run_avx512_half`]), with `s = sinvn` any upper bound on `1/√q`
+    /// and `κ·s` (`κ = kap[block][patch]`) a lower bound: `√score ≤ |c̃|·s + ‖r‖·rel + ‖r‖·abs·s` and
+    /// `√score ≥ |c̃|·κ·s − ‖r‖·rel − ‖r‖·abs·s`. Blocks whose norms are exact have `s = √(1/q)` and `κ = 1`.
+    ///
+    /// With `FIRST` (the first sweep, no norm known yet) each lane also sums `q̃ = Σ ã_j²` from the same
+    /// bfloat16 rows, and writes the bounds [`first_sweep_roots`] gives into `sinvn` and `kap`; phase 2
+    /// then computes the exact norms of the blocks it recomputes.
     ///
     /// # Safety
     /// AVX2 and FMA must be available; every row `offs + BK` of the active patches lies inside its block,
-    /// `h.half` holds `nb` blocks, and `h.rn` the active patches' `‖r‖`.
+    /// `half` holds `nb` blocks, `rn` the active patches' `‖r‖`, and `sinvn` / `kap` `nb·g·BK` / `nb·g`
+    /// values (filled by a `FIRST` sweep before any other).
     #[target_feature(enable = "avx2,fma")]
-    pub(crate) unsafe fn bounds_bf16_avx2(
+    pub(crate) unsafe fn bounds_bf16_avx2<const FIRST: bool>(
         &self,
-        h: &HalfInputs<'_>,
+        half: &[u16],
+        rn: &[f32],
+        sinvn: &mut [f32],
+        kap: &mut [f32],
         bup: &mut [f32],
         lb: &mut [f32],
     ) {
         const { assert!(BK == 64) };
-        let HalfInputs {
-            half, rn, sinvn, ..
-        } = *h;
         let n = self.n;
         let nact = self.active.len().max(1);
         let lines = (self.bstride / 2).div_ceil(16);
         let per_patch = lines.div_ceil(nact);
-        assert!(sinvn.len() >= self.nb * self.g * BK && rn.len() >= self.active.len());
+        assert!(
+            sinvn.len() >= self.nb * self.g * BK
+                && kap.len() >= self.nb * self.g
+                && rn.len() >= self.active.len()
+        );
         // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see above).
         assert!(n <= 1000);
         let (rel, abs) = (1.0f32 / 128.0, 1.0f32 / 262144.0);
@@ -160,7 +170,7 @@ impl Pass<'_> {
             let mut cursor = 0usize;
             for (ai, &p) in self.active.iter().enumerate() {
                 let p = p as usize;
-                if let Some(&q) = self.active.get(ai + 2) {
+                if !FIRST && let Some(&q) = self.active.get(ai + 2) {
                     let base = (b * self.g + q as usize) * BK;
                     for l in (0..BK).step_by(16) {
                         prefetch(&sinvn[base + l]);
@@ -189,38 +199,95 @@ impl Pass<'_> {
                     Some(&q) => &self.offs[q as usize * n..(q as usize + 1) * n],
                     None => offs,
                 };
-                let mut acc = [_mm256_setzero_ps(); 8];
-                for ((&o, &rj), &o_next) in offs.iter().zip(r).zip(next_offs) {
+                let fetch_next = |o_next: u32| {
                     // SAFETY: o_next + BK is within the block (the caller's contract); prefetching never
                     // faults.
                     unsafe {
                         _mm_prefetch(hp.add(o_next as usize) as *const i8, _MM_HINT_T0);
                         _mm_prefetch(hp.add(o_next as usize + 32) as *const i8, _MM_HINT_T0);
                     }
-                    let c = _mm256_set1_ps(rj);
-                    for v in 0..4 {
-                        let x = row(o, v);
-                        let lo = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(x));
-                        let hi = _mm256_castsi256_ps(x);
-                        acc[2 * v] = _mm256_fmadd_ps(lo, c, acc[2 * v]);
-                        acc[2 * v + 1] = _mm256_fmadd_ps(hi, c, acc[2 * v + 1]);
-                    }
-                }
+                };
                 let inv_base = (b * self.g + p) * BK;
                 let rn = rn[ai] * (1.0 + 1e-6);
                 let marg_abs = _mm256_set1_ps(rn * abs);
                 let marg_rel = _mm256_set1_ps(rn * rel * (1.0 + 1e-6));
                 let mut upv = _mm256_setzero_ps();
                 let mut lov = _mm256_setzero_ps();
-                for (v, &a) in acc.iter().enumerate() {
+                // (|c̃| ± Δ)·√inv with Δ = ‖r‖(√q·rel + abs), √q·√inv ≤ 1 + 2⁻²⁰ (exact norms) or
+                // √inv ≥ 1/√q and κ·√inv ≤ 1/√q (bounded ones), into the block's largest bounds.
+                let mut bound = |a: __m256, sinv: __m256, kv: __m256| {
                     let aabs = _mm256_and_ps(a, magnitude);
-                    // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
-                    let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
-                    // (|c̃| ± Δ)·√inv with Δ = ‖r‖(√q·rel + abs), √q·√inv ≤ 1 + 2⁻²⁰.
                     let marg = _mm256_fmadd_ps(marg_abs, sinv, marg_rel);
                     upv = _mm256_max_ps(upv, _mm256_fmadd_ps(aabs, sinv, marg));
-                    let lo = _mm256_max_ps(_mm256_fmsub_ps(aabs, sinv, marg), _mm256_setzero_ps());
-                    lov = _mm256_max_ps(lov, lo);
+                    let lo = _mm256_fmsub_ps(aabs, _mm256_mul_ps(sinv, kv), marg);
+                    lov = _mm256_max_ps(lov, _mm256_max_ps(lo, _mm256_setzero_ps()));
+                };
+                if FIRST {
+                    // Correlations and squared norms, 32 lanes (two loads per row) at a time, each half's
+                    // bounds taken before the next (eight chains, nothing else live across the halves).
+                    let kv = _mm256_set1_ps(FIRST_KAPPA);
+                    let mut sure = true;
+                    for part in 0..2 {
+                        let z = _mm256_setzero_ps();
+                        let (mut a0, mut a1, mut a2, mut a3) = (z, z, z, z);
+                        let (mut q0, mut q1, mut q2, mut q3) = (z, z, z, z);
+                        for ((&o, &rj), &o_next) in offs.iter().zip(r).zip(next_offs) {
+                            if part == 0 {
+                                fetch_next(o_next);
+                            }
+                            let c = _mm256_set1_ps(rj);
+                            let x = row(o, 2 * part);
+                            let y = row(o, 2 * part + 1);
+                            let xl = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(x));
+                            let xh = _mm256_castsi256_ps(x);
+                            let yl = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(y));
+                            let yh = _mm256_castsi256_ps(y);
+                            a0 = _mm256_fmadd_ps(xl, c, a0);
+                            a1 = _mm256_fmadd_ps(xh, c, a1);
+                            a2 = _mm256_fmadd_ps(yl, c, a2);
+                            a3 = _mm256_fmadd_ps(yh, c, a3);
+                            q0 = _mm256_fmadd_ps(xl, xl, q0);
+                            q1 = _mm256_fmadd_ps(xh, xh, q1);
+                            q2 = _mm256_fmadd_ps(yl, yl, q2);
+                            q3 = _mm256_fmadd_ps(yh, yh, q3);
+                        }
+                        for (v, (a, q)) in [(a0, q0), (a1, q1), (a2, q2), (a3, q3)]
+                            .into_iter()
+                            .enumerate()
+                        {
+                            // SAFETY: AVX is enabled on this function.
+                            let (sinv, known) = unsafe { first_sweep_roots(q) };
+                            sure &= known;
+                            let at = inv_base + 8 * (4 * part + v);
+                            // SAFETY: at + 8 <= inv_base + BK <= sinvn.len() (asserted above).
+                            unsafe { _mm256_storeu_ps(sinvn.as_mut_ptr().add(at), sinv) };
+                            bound(a, sinv, kv);
+                        }
+                    }
+                    // A lane unsure of its side of the norm threshold: no lower bound from this block.
+                    kap[b * self.g + p] = if sure { FIRST_KAPPA } else { 0.0 };
+                    if !sure {
+                        lov = _mm256_setzero_ps();
+                    }
+                } else {
+                    let mut acc = [_mm256_setzero_ps(); 8];
+                    for ((&o, &rj), &o_next) in offs.iter().zip(r).zip(next_offs) {
+                        fetch_next(o_next);
+                        let c = _mm256_set1_ps(rj);
+                        for v in 0..4 {
+                            let x = row(o, v);
+                            let lo = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(x));
+                            let hi = _mm256_castsi256_ps(x);
+                            acc[2 * v] = _mm256_fmadd_ps(lo, c, acc[2 * v]);
+                            acc[2 * v + 1] = _mm256_fmadd_ps(hi, c, acc[2 * v + 1]);
+                        }
+                    }
+                    let kv = _mm256_set1_ps(kap[b * self.g + p]);
+                    for (v, &a) in acc.iter().enumerate() {
+                        // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
+                        let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
+                        bound(a, sinv, kv);
+                    }
                 }
                 // SAFETY: AVX is enabled on this function.
                 let (up, lo) = unsafe { (hmax(upv), hmax(lov)) };
@@ -231,9 +298,137 @@ impl Pass<'_> {
     }
 }
 
+/// `κ` of the blocks whose norms the first sweep bounded: `κ·s ≤ 1/√q` for the `s` of [`first_sweep_roots`]
+/// (`(1 − u)(1 − 2⁻¹²) / ((1 + u)(1 + 2⁻¹²))`, less `2⁻²⁰` for the roundings of `κ·s`, `u = 2⁻⁸`).
+pub(crate) const FIRST_KAPPA: f32 = ((1.0 - 1.0 / 256.0) * (1.0 - 1.0 / 4096.0)
+    / ((1.0 + 1.0 / 256.0) * (1.0 + 1.0 / 4096.0))
+    * (1.0 - 1.0 / 1048576.0)) as f32;
+/// At or below this `q̃`, the exact squared norm is at most [`MIN_COLUMN_NORM_SQ`] (its atoms score 0).
+const FIRST_ZERO: f32 = MIN_COLUMN_NORM_SQ * 0.98;
+/// Above this `q̃`, the exact squared norm exceeds [`MIN_COLUMN_NORM_SQ`].
+const FIRST_VISIBLE: f32 = MIN_COLUMN_NORM_SQ * 1.02;
+
+/// Bounds on `1/√q` of eight columns from `q̃`, their squared norms summed in f32 (one chain of at most 1000
+/// products) from the bfloat16 values the filter reads (each within `u = 2⁻⁸` of the table's, relative, or
+/// `2⁻¹³³`): returns `s ≥ 1/√q` where `q` is the exact squared norm the f32 kernel computes (`s = 0` where
+/// `q ≤` [`MIN_COLUMN_NORM_SQ`] for sure, so that the atom's score is 0), and whether every lane is sure of its
+/// side of that threshold (else the block's `κ` is 0, so that no lower bound is drawn from it).
+///
+/// Argument: `‖ã − a‖ ≤ u·‖a‖ + 2⁻¹³³·√n`, `|q̃ − ‖ã‖²| ≤ γ·‖ã‖²` and `|q − ‖a‖²| ≤ γ·‖a‖²` with
+/// `γ = nε/(1 − nε) < 2⁻¹⁴` (`n ≤ 1000`, `ε = 2⁻²⁴`), so for `q̃ ≥ 2⁻¹⁰⁰` (the absolute term is then below
+/// `2⁻⁷⁰` relative) `q/q̃ ∈ [(1 − 2γ)/(1 + u)², (1 + 2γ)/(1 − u)²] ⊂ [0.9921, 1.0079]`: `q̃ ≤ 0.98·MIN` gives
+/// `q < MIN`, `q̃ > 1.02·MIN` gives `q > MIN` (and below `2⁻¹⁰⁰`, `q` is far below `MIN`). Then
+/// `1/√q ≤ (1 + u)(1 + 2γ)/√q̃ ≤ (1 + u)(1 + 2⁻¹²)(1 − 3ε)/√q̃`, which the three correctly rounded operations
+/// of `s` cannot undercut, and `1/√q ≥ (1 − u)(1 − 2⁻¹²)/√q̃ ≥ κ·s·(1 + ε)`. In between, `s = (1 + 2⁻¹²)/√MIN`
+/// bounds `1/√q` whenever `q > MIN` (and the score is 0 otherwise).
+///
+/// # Safety
+/// AVX must be available.
+#[inline(always)]
+pub(crate) unsafe fn first_sweep_roots(q: __m256) -> (__m256, bool) {
+    const K_HI: f32 = ((1.0 + 1.0 / 256.0) * (1.0 + 1.0 / 4096.0)) as f32;
+    // SAFETY: the caller guarantees AVX.
+    unsafe {
+        let s = _mm256_mul_ps(
+            _mm256_div_ps(_mm256_set1_ps(1.0), _mm256_sqrt_ps(q)),
+            _mm256_set1_ps(K_HI),
+        );
+        let zero = _mm256_cmp_ps::<_CMP_LE_OQ>(q, _mm256_set1_ps(FIRST_ZERO));
+        let visible = _mm256_cmp_ps::<_CMP_GT_OQ>(q, _mm256_set1_ps(FIRST_VISIBLE));
+        let unsure = (1.0 / MIN_COLUMN_NORM_SQ.sqrt()) * (1.0 + 1.0 / 4096.0);
+        let s = _mm256_blendv_ps(_mm256_set1_ps(unsure), s, visible);
+        let s = _mm256_andnot_ps(zero, s);
+        let known = _mm256_movemask_ps(_mm256_or_ps(zero, visible)) == 0xff;
+        (s, known)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cpu::Kernel;
+    use rand::{Rng, SeedableRng};
+
+    /// The bounds of the first sweep on columns of every size, most near the threshold
+    /// [`MIN_COLUMN_NORM_SQ`]: with `q` the squared norm the exact kernel computes and `q̃` the one summed from
+    /// the bfloat16 values the filter reads, `s ≥ 1/√q` wherever `q` exceeds the threshold, `s = 0` only
+    /// where it does not, a lane sure of its side is right about it, and a sure visible lane has
+    /// `κ·s ≤ 1/√q ≤ s ≤ 1.01/√q` (tight enough to filter). Each class occurs.
+    #[test]
+    fn first_sweep_norm_bounds_hold() {
+        if !crate::solve::patch_sparse::tests::kernels_under_test().contains(&Kernel::Avx2) {
+            println!("no AVX2 + FMA on this machine: the first sweep's bounds are not used here");
+            return;
+        }
+        let n = 49;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut counts = [0usize; 4]; // zero, unsure, visible, visible far from the threshold
+        for round in 0..200 {
+            // 64 columns (lanes) of n rows; lane scales from far below to far above the threshold.
+            let scales: Vec<f32> = (0..BK)
+                .map(|l| match (round + l) % 8 {
+                    0 => 0.0,
+                    1 => 0.05,
+                    2 => 3.0e7,
+                    _ => (MIN_COLUMN_NORM_SQ / n as f32 * 10f32.powf(rng.random_range(-0.3..0.3)))
+                        .sqrt(),
+                })
+                .collect();
+            let table: Vec<f32> = (0..n * BK)
+                .map(|i| scales[i % BK] * rng.random_range(-1.7f32..1.7))
+                .collect();
+            let mut half = vec![0u16; table.len()];
+            to_bf16_pairs(&table, &mut half);
+            let offs: Vec<u32> = (0..n as u32).map(|j| j * BK as u32).collect();
+            let (_, q) = crate::solve::patch_sparse::kernels::block_correlations::<true, true, BK>(
+                &table,
+                &offs,
+                &vec![0.0; n],
+            );
+            for (l, &exact) in q.iter().enumerate() {
+                // The value the filter reads of lane l of row j, and q̃ as its chain sums it.
+                let read = |j: usize| {
+                    let (g, k) = (l / 16, l % 16);
+                    let w = j * BK + 16 * g + 2 * (k % 8);
+                    let word = half[w] as u32 | (half[w + 1] as u32) << 16;
+                    f32::from_bits(if k < 8 { word << 16 } else { word })
+                };
+                let qt = (0..n).fold(0f32, |acc, j| read(j).mul_add(read(j), acc));
+                // SAFETY: AVX2 was detected above.
+                let (s, known) = unsafe {
+                    let (s, known) = first_sweep_roots(_mm256_set1_ps(qt));
+                    (_mm256_cvtss_f32(s), known)
+                };
+                let visible = exact > MIN_COLUMN_NORM_SQ;
+                if s == 0.0 {
+                    assert!(known && !visible, "lane {l}: q = {exact:e}, q̃ = {qt:e}");
+                    counts[0] += 1;
+                    continue;
+                }
+                if visible {
+                    assert!(
+                        s >= 1.0 / exact.sqrt(),
+                        "lane {l}: s = {s:e}, q = {exact:e}"
+                    );
+                }
+                if !known {
+                    counts[1] += 1;
+                    continue;
+                }
+                assert!(
+                    visible,
+                    "lane {l}: sure of q = {exact:e} > MIN from q̃ = {qt:e}"
+                );
+                let r = 1.0 / exact.sqrt();
+                assert!(
+                    FIRST_KAPPA * s <= r && s <= 1.01 * r,
+                    "lane {l}: s = {s:e}, 1/√q = {r:e}"
+                );
+                counts[2 + (exact > 2.0 * MIN_COLUMN_NORM_SQ) as usize] += 1;
+            }
+        }
+        assert!(counts.iter().all(|&c| c > 50), "classes {counts:?}");
+    }
 
     /// Every value the filter reads of a high half (the whole word as an f32, the low half below it) lies
     /// within `2⁻⁸·|v| + 2⁻¹³³` of `v` and is finite, for values of every sign and binade, binade edges,

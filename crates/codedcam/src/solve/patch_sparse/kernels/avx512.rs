@@ -5,7 +5,7 @@
 use super::{block_correlations, prefetch, update_best, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
 use crate::solve::patch_sparse::filter::HalfInputs;
-use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
+use crate::solve::patch_sparse::BK;
 
 /// Converts `t` to IEEE half precision (round to nearest even) into `h`.
 ///

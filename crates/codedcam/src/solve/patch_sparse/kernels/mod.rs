@@ -4,7 +4,7 @@
 //! per-lane arithmetic ([`block_correlations`], [`update_best`]) compiled for its instruction set, so the two
 //! FMA kernels give bitwise the same scores.
 
-use super::BK;
+use super::{BK, MIN_COLUMN_NORM_SQ};
 use crate::cpu::Kernel;
 
 /// Which exact kernel a sweep runs (the instruction set of [`Kernel`]).
@@ -151,6 +151,15 @@ fn lane_correlations<const FMA: bool, const NORMS: bool, const W: usize>(
     (acc, nrm)
 }
 
+/// The inverse squared column norms `1/q` of a block's atoms, 0 for those at most [`MIN_COLUMN_NORM_SQ`]
+/// (never selected).
+#[inline(always)]
+pub(crate) fn inverse_norms(q: &[f32; BK], inv: &mut [f32; BK]) {
+    for (i, &v) in inv.iter_mut().zip(q) {
+        *i = if v > MIN_COLUMN_NORM_SQ { 1.0 / v } else { 0.0 };
+    }
+}
+
 /// Updates a patch's best `(score, atom)` with block `b`'s correlations `a` (scores `a²·inv`): an atom
 /// replaces it only when strictly better and not yet selected (`sel`), so ties go to the lowest index.
 #[inline(always)]
@@ -221,13 +230,7 @@ macro_rules! pass_body {
                     .try_into()
                     .expect("norm block");
                 if $first {
-                    for l in 0..BK {
-                        inv[l] = if q[l] > MIN_COLUMN_NORM_SQ {
-                            1.0 / q[l]
-                        } else {
-                            0.0
-                        };
-                    }
+                    super::inverse_norms(&q, inv);
                     if !$roots.smax.is_empty() {
                         let base = (b * $self.g + p) * BK;
                         $roots.smax[b * $self.g + p] = if $roots.half.is_empty() {

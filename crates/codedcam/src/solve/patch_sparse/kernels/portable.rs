@@ -4,7 +4,7 @@
 
 use super::{block_correlations, prefetch, update_best, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
-use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
+use crate::solve::patch_sparse::BK;
 
 impl Pass<'_> {
     /// One sweep with the portable kernel.
