@@ -209,9 +209,11 @@ impl Pass<'_> {
         let n = self.n;
         let Norms { invn, mut lazy } = norms;
         let (na, nb) = (self.active.len(), self.nb);
-        // The candidates (block, active patch), block by block: each patch still sees its blocks in
-        // increasing order, as the f32 kernel does. The rows of the one after the current are prefetched
-        // (they lie in tables far larger than the caches).
+        // The candidates (block, active patch), patch by patch, each patch's in decreasing order of their
+        // bounds: the block that holds the best atom usually comes first, and a block whose bound does not
+        // exceed the best score found so far is skipped below. ([`update_best`] keeps the best score and,
+        // among equal ones, the lowest atom, whatever the order of the blocks.) The rows of the one after
+        // the current are prefetched (they lie in tables far larger than the caches).
         cands.clear();
         for b in 0..nb {
             for (ai, (&u, &l)) in bup[b * na..(b + 1) * na].iter().zip(lb).enumerate() {
@@ -220,6 +222,8 @@ impl Pass<'_> {
                 }
             }
         }
+        let bound = |&(b, ai): &(u32, u32)| bup[b as usize * na + ai as usize];
+        cands.sort_unstable_by(|x, y| x.1.cmp(&y.1).then(bound(y).total_cmp(&bound(x))));
         for (i, &(b, ai)) in cands.iter().enumerate() {
             let (b, ai) = (b as usize, ai as usize);
             if let Some(&(b2, ai2)) = cands.get(i + 1) {
@@ -236,6 +240,12 @@ impl Pass<'_> {
                 }
             }
             let p = self.active[ai] as usize;
+            // A block whose bound does not exceed the best score found so far cannot change it (an atom
+            // scoring no more than the best does not replace it, save a tie with a lower index, and the
+            // bound exceeds every score of its block, ties included).
+            if bup[b * na + ai] < best[p].0 {
+                continue;
+            }
             let offs = &self.offs[p * n..(p + 1) * n];
             let r = &self.r[p * n..(p + 1) * n];
             let slice = &self.blocks[b * self.bstride..(b + 1) * self.bstride];

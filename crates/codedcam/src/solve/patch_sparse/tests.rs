@@ -264,3 +264,112 @@ fn half_precision_filters_are_exact_at_the_norm_threshold() {
         );
     }
 }
+
+/// [`update_best`](super::kernels::update_best) keeps the best score and, among equal ones, the lowest atom
+/// not yet selected, whatever the order in which the blocks come (the filters' phase 2 takes them in
+/// decreasing order of their bounds): every order of six blocks with ties planted within and across blocks
+/// gives the result of a plain scan.
+#[test]
+fn best_atom_is_the_same_in_any_block_order() {
+    use super::kernels::update_best;
+    use super::BK;
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let nb = 6;
+    for round in 0..20 {
+        let mut a = vec![[0f32; BK]; nb];
+        let inv = vec![[1f32; BK]; nb];
+        for blk in a.iter_mut() {
+            for v in blk.iter_mut() {
+                // Few distinct values, so that the best score repeats.
+                *v = rng.random_range(0..6) as f32 * 0.5 - 1.25;
+            }
+        }
+        let sel: Vec<u32> = (0..round % 4)
+            .map(|_| rng.random_range(0..(nb * BK) as u32))
+            .collect();
+        // The plain scan: the largest positive score, the lowest such atom, selected ones left out.
+        let mut want = (0f32, u32::MAX);
+        for (b, blk) in a.iter().enumerate() {
+            for (l, &v) in blk.iter().enumerate() {
+                let kk = (b * BK + l) as u32;
+                if v * v > want.0 && !sel.contains(&kk) {
+                    want = (v * v, kk);
+                }
+            }
+        }
+        let mut order: Vec<usize> = (0..nb).collect();
+        let mut count = 0;
+        // Heap's algorithm over all 720 orders.
+        let mut c = vec![0usize; nb];
+        let mut run = |order: &[usize]| {
+            let mut best = (0f32, u32::MAX);
+            for &b in order {
+                update_best(&a[b], &inv[b], b, &sel, &mut best);
+            }
+            assert_eq!(best, want, "order {order:?}");
+            count += 1;
+        };
+        run(&order);
+        let mut i = 0;
+        while i < nb {
+            if c[i] < i {
+                if i % 2 == 0 {
+                    order.swap(0, i);
+                } else {
+                    order.swap(c[i], i);
+                }
+                run(&order);
+                c[i] += 1;
+                i = 0;
+            } else {
+                c[i] = 0;
+                i += 1;
+            }
+        }
+        assert_eq!(count, 720);
+    }
+}
+
+/// Exact ties between blocks: every atom of the second half of the dictionary repeats one of the first half
+/// (in another block), and each filter's reconstruction, whose phase 2 takes the candidate blocks in
+/// decreasing order of their bounds, is bitwise that of the exact kernel, which scans them in order. (That
+/// the best atom does not depend on the order, ties included, is checked directly by
+/// `best_atom_is_the_same_in_any_block_order`.)
+#[test]
+fn half_precision_filters_break_ties_as_the_exact_kernel() {
+    if std::env::var_os("CODEDCAM_NO_HALF").is_some() {
+        println!("CODEDCAM_NO_HALF is set: no half-precision table is built, nothing to compare");
+        return;
+    }
+    let mut c = case(8, 14, 17, 5, 384, 3, 41);
+    let (t, m) = (8, 5);
+    let mut atoms = c.dict.atoms().to_owned();
+    for a in 192..384 {
+        // A duplicate of an atom of another block, in a scrambled order.
+        let src = (a * 37) % 192;
+        let row = atoms.row(src).to_owned();
+        atoms.row_mut(a).assign(&row);
+    }
+    c.dict = crate::dict::Dictionary::normalized(atoms, t, m).unwrap();
+    let mut compared = 0;
+    for kernel in kernels_under_test() {
+        if kernel == Kernel::Portable {
+            continue;
+        }
+        let (exact, _) = solve(&c, kernel, false, false);
+        for fp16 in [false, true] {
+            let (filtered, used) = solve(&c, kernel, true, fp16);
+            assert!(used >= 1, "{kernel}: the half-precision filter should run");
+            assert_eq!(
+                exact, filtered,
+                "{kernel} (fp16 {fp16}): ties broken otherwise"
+            );
+        }
+        compared += 1;
+    }
+    if compared == 0 {
+        println!(
+            "no AVX2 + FMA on this machine: no half-precision filter runs, nothing to compare"
+        );
+    }
+}

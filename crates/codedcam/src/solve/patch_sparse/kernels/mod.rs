@@ -160,8 +160,9 @@ pub(crate) fn inverse_norms(q: &[f32; BK], inv: &mut [f32; BK]) {
     }
 }
 
-/// Updates a patch's best `(score, atom)` with block `b`'s correlations `a` (scores `a²·inv`): an atom
-/// replaces it only when strictly better and not yet selected (`sel`), so ties go to the lowest index.
+/// Updates a patch's best `(score, atom)` with block `b`'s correlations `a` (scores `a²·inv`): an atom not
+/// yet selected (`sel`) replaces it when strictly better, or as good (and positive) with a lower index, so
+/// ties go to the lowest index whatever the order in which blocks come.
 #[inline(always)]
 pub(crate) fn update_best(
     a: &[f32; BK],
@@ -175,15 +176,15 @@ pub(crate) fn update_best(
         score[l] = a[l] * a[l] * inv[l];
     }
     let (mut bs, mut bi) = *best;
-    let beats = score.iter().fold(0u32, |c, &v| c + (v > bs) as u32);
+    let beats = score
+        .iter()
+        .fold(0u32, |c, &v| c + (v >= bs && v > 0.0) as u32);
     if beats > 0 {
         for (l, &v) in score.iter().enumerate() {
-            if v > bs {
-                let kk = (b * BK + l) as u32;
-                if !sel.contains(&kk) {
-                    bs = v;
-                    bi = kk;
-                }
+            let kk = (b * BK + l) as u32;
+            if (v > bs || (v == bs && v > 0.0 && kk < bi)) && !sel.contains(&kk) {
+                bs = v;
+                bi = kk;
             }
         }
         *best = (bs, bi);
