@@ -242,27 +242,7 @@ fn half_precision_filters_are_exact_at_the_norm_threshold() {
         dict,
         m,
     };
-    let mut compared = 0;
-    for kernel in kernels_under_test() {
-        if kernel == Kernel::Portable {
-            continue;
-        }
-        let (exact, _) = solve(&c, kernel, false, false);
-        for fp16 in [false, true] {
-            let (filtered, used) = solve(&c, kernel, true, fp16);
-            assert!(used >= 1, "{kernel}: the half-precision filter should run");
-            assert_eq!(
-                exact, filtered,
-                "{kernel} (fp16 {fp16}): the filter changed the result"
-            );
-        }
-        compared += 1;
-    }
-    if compared == 0 {
-        println!(
-            "no AVX2 + FMA on this machine: no half-precision filter runs, nothing to compare"
-        );
-    }
+    assert_filters_exact(&c);
 }
 
 /// [`update_best`](super::kernels::update_best) keeps the best score and, among equal ones, the lowest atom
@@ -351,18 +331,25 @@ fn half_precision_filters_break_ties_as_the_exact_kernel() {
         atoms.row_mut(a).assign(&row);
     }
     c.dict = crate::dict::Dictionary::normalized(atoms, t, m).unwrap();
+    assert_filters_exact(&c);
+}
+
+/// Each half-precision filter this processor supports (with and without the AVX512-FP16 arithmetic) gives
+/// bitwise the reconstruction of the exact kernel on `c`; on a processor with none (no AVX2 + FMA) there is
+/// nothing to compare, and it says so.
+fn assert_filters_exact(c: &Case) {
     let mut compared = 0;
     for kernel in kernels_under_test() {
         if kernel == Kernel::Portable {
             continue;
         }
-        let (exact, _) = solve(&c, kernel, false, false);
+        let (exact, _) = solve(c, kernel, false, false);
         for fp16 in [false, true] {
-            let (filtered, used) = solve(&c, kernel, true, fp16);
+            let (filtered, used) = solve(c, kernel, true, fp16);
             assert!(used >= 1, "{kernel}: the half-precision filter should run");
             assert_eq!(
                 exact, filtered,
-                "{kernel} (fp16 {fp16}): ties broken otherwise"
+                "{kernel} (fp16 {fp16}): the filter changed the result"
             );
         }
         compared += 1;
