@@ -1,7 +1,8 @@
-//! The half-precision filter of the later sweeps: phase 1 bounds, from a half-precision copy of the table,
-//! every block's best score from above and the sweep's best score from below, with rigorous error bounds;
-//! phase 2 recomputes exactly in f32, in block order, only the blocks that may hold the best atom, so the
-//! selected atoms, and the result, are bitwise those of the f32 kernel.
+//! The half-precision filter of the later sweeps (with AVX2, of every sweep, the first bounding the column
+//! norms too): phase 1 bounds, from a half-precision copy of the table, every block's best score from above
+//! and the sweep's best score from below, with rigorous error bounds; phase 2 recomputes exactly in f32 only
+//! the blocks that may hold the best atom, best bound first, and skips those that can no longer beat the
+//! best found, so the selected atoms, and the result, are bitwise those of the f32 kernel.
 
 use super::kernels::{block_correlations, inverse_norms, prefetch, sqrt_max, update_best, Pass};
 use super::BK;
@@ -106,7 +107,7 @@ pub(crate) fn fp16_margins(n: usize, group: usize) -> (f32, f32) {
 impl Pass<'_> {
     /// A later sweep (norms known) that reads the half-precision table: phase 1 bounds every block's best
     /// score from above and the sweep's best score from below; phase 2 recomputes exactly, as the f32 kernel
-    /// does and in block order, only the blocks whose upper bound exceeds the lower bound.
+    /// does, only the blocks whose upper bound exceeds the lower bound ([`Pass::exact_candidates`]).
     ///
     /// Bound (f16 table, f32 multiply-adds, `FP16 = false`): with `u = 2⁻¹¹` (half rounding) and f32
     /// accumulation over `n ≤ 64` terms, the approximate correlation `c̃` of a column of squared norm `q`
@@ -194,8 +195,10 @@ impl Pass<'_> {
     }
 
     /// Phase 2 of a half-precision sweep: the exact f32 scores of the blocks that may hold an atom at least as
-    /// good as the best lower bound, in block order (so ties go to the lowest atom index, as in the f32
-    /// kernel).
+    /// good as the best lower bound, each patch's in decreasing order of their bounds, skipping those whose
+    /// bound falls below the best score found meanwhile ([`update_best`] breaks ties by the lowest atom index
+    /// whatever the order, as the f32 kernel's scan in block order does); with `norms.lazy`, the exact norms
+    /// of a block still bounded are computed on the way.
     #[allow(clippy::needless_range_loop)]
     #[inline(always)]
     fn exact_candidates(
