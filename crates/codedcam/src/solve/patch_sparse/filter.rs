@@ -213,8 +213,8 @@ impl Pass<'_> {
         let Norms { invn, mut lazy } = norms;
         let (na, nb) = (self.active.len(), self.nb);
         // The candidates (block, active patch), patch by patch, each patch's in decreasing order of their
-        // bounds: the block that holds the best atom usually comes first, and a block whose bound does not
-        // exceed the best score found so far is skipped below. ([`update_best`] keeps the best score and,
+        // bounds: the block that holds the best atom usually comes first, and a block whose bound is below
+        // the best score found so far is skipped below. ([`update_best`] keeps the best score and,
         // among equal ones, the lowest atom, whatever the order of the blocks.) The rows of the one after
         // the current are prefetched (they lie in tables far larger than the caches).
         cands.clear();
@@ -243,9 +243,9 @@ impl Pass<'_> {
                 }
             }
             let p = self.active[ai] as usize;
-            // A block whose bound does not exceed the best score found so far cannot change it (an atom
-            // scoring no more than the best does not replace it, save a tie with a lower index, and the
-            // bound exceeds every score of its block, ties included).
+            // A block whose bound is below the best score found so far cannot change it (the bound is at
+            // least every score of its block, and an atom replaces the best only when strictly better or
+            // tied with a lower index; a bound equal to the best may hide such a tie, so it is kept).
             if bup[b * na + ai] < best[p].0 {
                 continue;
             }

@@ -88,6 +88,22 @@ pub(crate) fn to_bf16_pairs(t: &[f32], h: &mut [u16]) {
     }
 }
 
+/// The sixteen values of one 32-byte run of the bfloat16 table ([`to_bf16_pairs`]) as the filter reads
+/// them: values `0..8` (the low halves, shifted up) and `8..16` (the words as they lie).
+///
+/// # Safety
+/// AVX2 must be available.
+#[inline(always)]
+unsafe fn widen(x: __m256i) -> (__m256, __m256) {
+    // SAFETY: the caller guarantees AVX2.
+    unsafe {
+        (
+            _mm256_castsi256_ps(_mm256_slli_epi32::<16>(x)),
+            _mm256_castsi256_ps(x),
+        )
+    }
+}
+
 /// The largest of the eight lanes.
 ///
 /// # Safety
@@ -236,12 +252,10 @@ impl Pass<'_> {
                                 fetch_next(o_next);
                             }
                             let c = _mm256_set1_ps(rj);
-                            let x = row(o, 2 * part);
-                            let y = row(o, 2 * part + 1);
-                            let xl = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(x));
-                            let xh = _mm256_castsi256_ps(x);
-                            let yl = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(y));
-                            let yh = _mm256_castsi256_ps(y);
+                            // SAFETY: AVX2 is enabled on this function.
+                            let (xl, xh) = unsafe { widen(row(o, 2 * part)) };
+                            // SAFETY: as above.
+                            let (yl, yh) = unsafe { widen(row(o, 2 * part + 1)) };
                             a0 = _mm256_fmadd_ps(xl, c, a0);
                             a1 = _mm256_fmadd_ps(xh, c, a1);
                             a2 = _mm256_fmadd_ps(yl, c, a2);
@@ -275,9 +289,8 @@ impl Pass<'_> {
                         fetch_next(o_next);
                         let c = _mm256_set1_ps(rj);
                         for v in 0..4 {
-                            let x = row(o, v);
-                            let lo = _mm256_castsi256_ps(_mm256_slli_epi32::<16>(x));
-                            let hi = _mm256_castsi256_ps(x);
+                            // SAFETY: AVX2 is enabled on this function.
+                            let (lo, hi) = unsafe { widen(row(o, v)) };
                             acc[2 * v] = _mm256_fmadd_ps(lo, c, acc[2 * v]);
                             acc[2 * v + 1] = _mm256_fmadd_ps(hi, c, acc[2 * v + 1]);
                         }
@@ -349,6 +362,16 @@ mod tests {
     use crate::cpu::Kernel;
     use rand::{Rng, SeedableRng};
 
+    /// Value `i` of a bfloat16 table in the filter's order ([`to_bf16_pairs`]) as the filter reads it
+    /// ([`widen`]): in each run of 16, the low half of word `k` shifted up for `k < 8`, the whole word `k - 8`
+    /// for the others.
+    fn read(half: &[u16], i: usize) -> f32 {
+        let (run, k) = (i / 16, i % 16);
+        let w = 16 * run + 2 * (k % 8);
+        let word = half[w] as u32 | (half[w + 1] as u32) << 16;
+        f32::from_bits(if k < 8 { word << 16 } else { word })
+    }
+
     /// The bounds of the first sweep on columns of every size, most near the threshold
     /// [`MIN_COLUMN_NORM_SQ`]: with `q` the squared norm the exact kernel computes and `q̃` the one summed from
     /// the bfloat16 values the filter reads, `s ≥ 1/√q` wherever `q` exceeds the threshold, `s = 0` only
@@ -386,14 +409,11 @@ mod tests {
                 &vec![0.0; n],
             );
             for (l, &exact) in q.iter().enumerate() {
-                // The value the filter reads of lane l of row j, and q̃ as its chain sums it.
-                let read = |j: usize| {
-                    let (g, k) = (l / 16, l % 16);
-                    let w = j * BK + 16 * g + 2 * (k % 8);
-                    let word = half[w] as u32 | (half[w + 1] as u32) << 16;
-                    f32::from_bits(if k < 8 { word << 16 } else { word })
-                };
-                let qt = (0..n).fold(0f32, |acc, j| read(j).mul_add(read(j), acc));
+                // q̃ of lane l as the filter's chain sums it.
+                let qt = (0..n).fold(0f32, |acc, j| {
+                    let x = read(&half, j * BK + l);
+                    x.mul_add(x, acc)
+                });
                 // SAFETY: AVX2 was detected above.
                 let (s, known) = unsafe {
                     let (s, known) = first_sweep_roots(_mm256_set1_ps(qt));
@@ -484,17 +504,12 @@ mod tests {
             .collect();
         let mut h = vec![0u16; 64];
         to_bf16_pairs(&t, &mut h);
-        for g in 0..4 {
-            for k in 0..8 {
-                let word = h[g * 16 + 2 * k] as u32 | (h[g * 16 + 2 * k + 1] as u32) << 16;
-                let (lo, hi) = (f32::from_bits(word << 16), f32::from_bits(word));
-                for (got, want) in [(lo, t[g * 16 + k]), (hi, t[g * 16 + 8 + k])] {
-                    assert!(
-                        (got - want).abs() <= want.abs() * 2f32.powi(-8),
-                        "{got} vs {want}"
-                    );
-                }
-            }
+        for (i, &want) in t.iter().enumerate() {
+            let got = read(&h, i);
+            assert!(
+                (got - want).abs() <= want.abs() * 2f32.powi(-8),
+                "{i}: {got} vs {want}"
+            );
         }
     }
 }
