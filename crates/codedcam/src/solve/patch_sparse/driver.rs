@@ -4,7 +4,9 @@
 //! patch grid.
 
 use super::filter::Acc16;
-use super::filter::{HalfBuffers, HalfInputs, Norms};
+use super::filter::{HalfBuffers, HalfInputs, Norms, QUARTERS};
+#[cfg(target_arch = "x86_64")]
+use super::kernels::int8::{quantise_residuals, Q8Patch, Q8Table, GROUP};
 use super::kernels::{axpy, prefetch, Isa, Pass, Roots};
 use super::table::{LineBuf, Rows};
 use super::{NeverOpen, Observer, Progress, SensingPath, StopRule, BK, MIN_COLUMN_NORM_SQ};
@@ -42,6 +44,8 @@ pub(crate) struct Problem<'a> {
 pub(crate) struct Stats {
     pub(crate) atoms: u64,
     pub(crate) passes: u64,
+    /// The passes (patch sweeps) that the 8-bit filter ran.
+    pub(crate) int8_passes: u64,
 }
 
 impl<'a> Problem<'a> {
@@ -124,6 +128,7 @@ impl<'a> Problem<'a> {
             for st in &band_stats {
                 stats.atoms += st.atoms;
                 stats.passes += st.passes;
+                stats.int8_passes += st.int8_passes;
             }
             out.axis_iter_mut(ndarray::Axis(0))
                 .into_par_iter()
@@ -169,6 +174,7 @@ impl<'a> Problem<'a> {
                 half,
                 fp16,
                 patterns,
+                ..
             } => {
                 let np = *patterns;
                 let w = self.mask.dim().2;
@@ -186,7 +192,16 @@ impl<'a> Problem<'a> {
                     }
                 }
                 let bstride = n * np * BK;
-                stats = self.omp_group(s, ys.len() * nc, table, half, *fp16, bstride);
+                let filters = Filters {
+                    half,
+                    fp16: *fp16,
+                    #[cfg(target_arch = "x86_64")]
+                    q8: match &self.rows {
+                        Rows::Table { q8, .. } => q8.as_ref(),
+                        Rows::Direct { .. } => None,
+                    },
+                };
+                stats = self.omp_group(s, ys.len() * nc, table, filters, bstride);
                 for (r, strip) in strips.chunks_mut(row_len).enumerate() {
                     for (c, &x0) in cols.iter().enumerate() {
                         self.add_estimate(s, r * nc + c, x0, strip);
@@ -202,10 +217,11 @@ impl<'a> Problem<'a> {
                         }
                         self.init_patch(s, 0, y0, x0);
                         let rows_buf = std::mem::take(&mut s.direct);
-                        let st = self.omp_group(s, 1, &rows_buf, &[], false, n * BK);
+                        let st = self.omp_group(s, 1, &rows_buf, Filters::NONE, n * BK);
                         s.direct = rows_buf;
                         stats.atoms += st.atoms;
                         stats.passes += st.passes;
+                        stats.int8_passes += st.int8_passes;
                         self.add_estimate(s, 0, x0, strip);
                     }
                 }
@@ -308,10 +324,10 @@ impl<'a> Problem<'a> {
         s: &mut Scratch,
         g: usize,
         blocks: &[f32],
-        half: &[u16],
-        fp16: bool,
+        filters: Filters<'_>,
         bstride: usize,
     ) -> Stats {
+        let Filters { half, fp16, .. } = filters;
         let n = self.n;
         let cap = self.sparsity;
         let mut stats = Stats::default();
@@ -364,12 +380,32 @@ impl<'a> Problem<'a> {
                     invn: &mut s.invn,
                     lazy: Some((&mut s.sinvn, &mut s.kap)),
                 };
+                // The later sweeps read the 8-bit table where there is one and every residual fits it.
+                #[cfg(target_arch = "x86_64")]
+                let q8 = filters.q8.filter(|q| {
+                    !first
+                        && quantise_residuals(
+                            &s.active,
+                            n,
+                            &s.r,
+                            &s.offs,
+                            &q.scale,
+                            &s.rn,
+                            &mut s.rq8,
+                            &mut s.offs8,
+                            &mut s.meta8,
+                        )
+                });
                 let (best, bup, lb, cands) = (&mut s.best, &mut s.bup, &mut s.lb, &mut s.cands);
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: `half` is only built for the AVX2 kernel when AVX2 and FMA were checked; the
-                // first sweep comes before any other.
+                // SAFETY: `half` (and `q8`) are only built for the AVX2 kernel when AVX2 and FMA were
+                // checked; the first sweep comes before any other.
                 unsafe {
-                    if first {
+                    if let Some(q8) = q8 {
+                        stats.int8_passes += s.active.len() as u64;
+                        let q = (&q8.bytes[..], &s.rq8[..], &s.offs8[..], &s.meta8[..]);
+                        pass.run_avx2_i8(q, norms, best, bup, lb, cands)
+                    } else if first {
                         pass.run_avx2_half::<true>(h, norms, best, bup, lb, cands)
                     } else {
                         pass.run_avx2_half::<false>(h, norms, best, bup, lb, cands)
@@ -483,6 +519,7 @@ impl<'a> Problem<'a> {
         for p in 0..g {
             stats.atoms += s.nsel[p] as u64;
         }
+
         stats
     }
 
@@ -589,6 +626,28 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// The filter tables a band's sweeps may read (empty or `None` where there is none).
+#[derive(Clone, Copy)]
+pub(crate) struct Filters<'a> {
+    /// The half-precision table.
+    half: &'a [u16],
+    /// Whether the later sweeps multiply in half precision (AVX512-FP16).
+    fp16: bool,
+    /// The 8-bit table of the AVX2 filter's later sweeps.
+    #[cfg(target_arch = "x86_64")]
+    q8: Option<&'a Q8Table>,
+}
+
+impl Filters<'_> {
+    /// No filter: exact sweeps only.
+    const NONE: Filters<'static> = Filters {
+        half: &[],
+        fp16: false,
+        #[cfg(target_arch = "x86_64")]
+        q8: None,
+    };
+}
+
 /// Per-thread working memory, reused across rows of patches.
 pub(crate) struct Scratch {
     offs: Vec<u32>,
@@ -636,6 +695,16 @@ pub(crate) struct Scratch {
     /// precision and in f32 (the AVX512-FP16 sweep; padded to whole vectors).
     out16: Vec<u16>,
     out32: Vec<f32>,
+    /// The quantised residuals of the active patches, four to a word, `[active][group]` (the 8-bit filter).
+    #[cfg(target_arch = "x86_64")]
+    rq8: Vec<u32>,
+    /// The row offsets of the active patches padded to whole groups, `[active][group·4]` (the 8-bit
+    /// filter).
+    #[cfg(target_arch = "x86_64")]
+    offs8: Vec<u32>,
+    /// Per active patch, the scale and margins of its quantised residual (the 8-bit filter).
+    #[cfg(target_arch = "x86_64")]
+    meta8: Vec<Q8Patch>,
     /// Patches in the current group (the stride of `invn`).
     g: usize,
     active: Vec<u32>,
@@ -661,7 +730,7 @@ impl Scratch {
             r16: vec![0; g * n],
             offs_act: vec![0; g * n],
             acc16: vec![Acc16([0; BK]); g],
-            bup: vec![0.0; g * pb.nb],
+            bup: vec![0.0; g * pb.nb * QUARTERS],
             lb: vec![0.0; g],
             eps: vec![0.0; g],
             rnorm: vec![0.0; g],
@@ -688,7 +757,7 @@ impl Scratch {
                     ref half,
                     fp16: false,
                     ..
-                } if !half.is_empty() && pb.isa == Isa::Avx2 => vec![0f32; g * pb.nb],
+                } if !half.is_empty() && pb.isa == Isa::Avx2 => vec![0f32; g * pb.nb * QUARTERS],
                 _ => Vec::new(),
             },
             sinv16: match pb.rows {
@@ -706,6 +775,21 @@ impl Scratch {
                 Rows::Table { ref half, .. } if !half.is_empty() && pb.isa != Isa::Avx2 => {
                     vec![0f32; g * pb.nb]
                 }
+                _ => Vec::new(),
+            },
+            #[cfg(target_arch = "x86_64")]
+            rq8: match pb.rows {
+                Rows::Table { q8: Some(_), .. } => vec![0; g * n.div_ceil(GROUP)],
+                _ => Vec::new(),
+            },
+            #[cfg(target_arch = "x86_64")]
+            offs8: match pb.rows {
+                Rows::Table { q8: Some(_), .. } => vec![0; g * n.div_ceil(GROUP) * GROUP],
+                _ => Vec::new(),
+            },
+            #[cfg(target_arch = "x86_64")]
+            meta8: match pb.rows {
+                Rows::Table { q8: Some(_), .. } => vec![Q8Patch::default(); g],
                 _ => Vec::new(),
             },
             g,

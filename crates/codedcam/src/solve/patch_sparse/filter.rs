@@ -4,7 +4,11 @@
 //! the blocks that may hold the best atom, best bound first, and skips those that can no longer beat the
 //! best found, so the selected atoms, and the result, are bitwise those of the f32 kernel.
 
-use super::kernels::{block_correlations, inverse_norms, prefetch, sqrt_max, update_best, Pass};
+#[cfg(doc)]
+use super::kernels::update_best;
+use super::kernels::{
+    inverse_norms, lane_correlations, prefetch, sqrt_max, update_best_lanes, Pass,
+};
 use super::BK;
 use rayon::prelude::*;
 
@@ -52,6 +56,10 @@ pub(crate) struct HalfBuffers<'a> {
 #[derive(Clone, Copy)]
 #[repr(C, align(64))]
 pub(crate) struct Acc16(pub(crate) [u16; BK]);
+
+/// The parts of a block the AVX2 filters bound separately (16 atoms, one cache line of each f32 row):
+/// phase 2 recomputes only the parts that may hold the best atom.
+pub(crate) const QUARTERS: usize = 4;
 
 /// The largest group the unrolled AVX512-FP16 kernels handle.
 pub(crate) const FP16_MAX_GROUP: usize = 8;
@@ -132,7 +140,7 @@ impl Pass<'_> {
         lb: &mut [f32],
         fp: HalfBuffers<'_>,
     ) {
-        let (bup, lb) = self.half_sweep_buffers(h.half, bup, lb);
+        let (bup, lb) = self.sweep_buffers(h.half.len(), 1, bup, lb);
         if FP16 {
             // SAFETY: the caller guarantees AVX512-FP16 (FP16 = true); the rows are checked above.
             unsafe { self.bounds_fp16(&h, fp.acc16, fp.out16, fp.out32, bup, lb) };
@@ -141,7 +149,7 @@ impl Pass<'_> {
             unsafe { self.bounds_f16(&h, bup, lb) };
         }
         let norms = Norms { invn, lazy: None };
-        self.exact_candidates(norms, best, bup, lb, fp.cands);
+        self.exact_candidates::<1, BK>(norms, best, bup, lb, fp.cands);
     }
     /// A sweep of the AVX2 kernel with the bfloat16 filter: phase 1 ([`Pass::bounds_bf16_avx2`]), then
     /// phase 2 as for the AVX-512 filters ([`Pass::run_avx512_half`]), which also completes the exact norms
@@ -161,30 +169,60 @@ impl Pass<'_> {
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
-        let (bup, lb) = self.half_sweep_buffers(h.half, bup, lb);
+        let (bup, lb) = self.sweep_buffers(h.half.len(), QUARTERS, bup, lb);
         let (sinvn, kap) = norms
             .lazy
             .as_mut()
             .expect("the AVX2 filter bounds the norms itself");
         // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked above.
         unsafe { self.bounds_bf16_avx2::<FIRST>(h.half, h.rn, sinvn, kap, bup, lb) };
-        self.exact_candidates(norms, best, bup, lb, cands);
+        self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
+    }
+
+    /// A later sweep of the AVX2 kernel with the 8-bit filter: phase 1 ([`Pass::bounds_i8_avx2`] on the
+    /// table, quantised residuals and their margins `q`), then phase 2 as for the other filters.
+    ///
+    /// # Safety
+    /// AVX2 and FMA must be available, `q` must hold the active patches' quantised residuals
+    /// ([`quantise_residuals`](super::kernels::int8::quantise_residuals)) and a first sweep must have
+    /// bounded the norms.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn run_avx2_i8(
+        &self,
+        q: (&[u8], &[u32], &[u32], &[super::kernels::int8::Q8Patch]),
+        mut norms: Norms<'_>,
+        best: &mut [(f32, u32)],
+        bup: &mut [f32],
+        lb: &mut [f32],
+        cands: &mut Vec<(u32, u32)>,
+    ) {
+        let (q8, rq, offs8, meta) = q;
+        let (bup, lb) = self.sweep_buffers(q8.len(), QUARTERS, bup, lb);
+        let (sinvn, kap) = norms
+            .lazy
+            .as_mut()
+            .expect("the AVX2 filter bounds the norms itself");
+        // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked above.
+        unsafe { self.bounds_i8_avx2(q8, rq, offs8, meta, sinvn, kap, bup, lb) };
+        self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
     }
 
     /// The bounds of the active patches, `bup` `[block][active]` and `lb` (zeroed), after checking that every
     /// row the half-precision sweep reads lies inside its block.
-    fn half_sweep_buffers<'b>(
+    fn sweep_buffers<'b>(
         &self,
-        half: &[u16],
+        filter_len: usize,
+        parts: usize,
         bup: &'b mut [f32],
         lb: &'b mut [f32],
     ) -> (&'b mut [f32], &'b mut [f32]) {
         const { assert!(BK == 64) };
-        let bup = &mut bup[..self.active.len() * self.nb];
+        let bup = &mut bup[..self.active.len() * self.nb * parts];
         let lb = &mut lb[..self.active.len()];
         lb.fill(0.0);
         let n = self.n;
-        assert!(half.len() >= self.nb * self.bstride);
+        assert!(filter_len >= self.nb * self.bstride);
         assert!(self.active.iter().all(|&p| {
             let p = p as usize;
             self.offs[p * n..(p + 1) * n]
@@ -198,10 +236,15 @@ impl Pass<'_> {
     /// good as the best lower bound, each patch's in decreasing order of their bounds, skipping those whose
     /// bound falls below the best score found meanwhile ([`update_best`] breaks ties by the lowest atom index
     /// whatever the order, as the f32 kernel's scan in block order does); with `norms.lazy`, the exact norms
-    /// of a block still bounded are computed on the way.
+    /// of the lanes still bounded are computed on the way.
+    ///
+    /// `bup` holds `Q` bounds per (block, active patch), `[block][active][part]`, each over the `BK/Q` lanes of
+    /// one part of the block: a block is a candidate when one part may be, and only its parts whose bound
+    /// allows are recomputed (a quarter of a block's rows is a quarter of its cache lines). With
+    /// `norms.lazy`, `Q` is [`QUARTERS`] and `kap` has one value per part.
     #[allow(clippy::needless_range_loop)]
     #[inline(always)]
-    fn exact_candidates(
+    fn exact_candidates<const Q: usize, const W: usize>(
         &self,
         norms: Norms<'_>,
         best: &mut [(f32, u32)],
@@ -209,9 +252,14 @@ impl Pass<'_> {
         lb: &[f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
+        const { assert!(Q * W == BK) };
         let n = self.n;
+        let w = W;
         let Norms { invn, mut lazy } = norms;
+        assert!(lazy.is_none() || Q == QUARTERS);
         let (na, nb) = (self.active.len(), self.nb);
+        let parts = |b: usize, ai: usize| &bup[(b * na + ai) * Q..(b * na + ai + 1) * Q];
+        let bound = |b: usize, ai: usize| parts(b, ai).iter().fold(0f32, |m, &u| m.max(u));
         // The candidates (block, active patch), patch by patch, each patch's in decreasing order of their
         // bounds: the block that holds the best atom usually comes first, and a block whose bound is below
         // the best score found so far is skipped below. ([`update_best`] keeps the best score and,
@@ -219,62 +267,88 @@ impl Pass<'_> {
         // the current are prefetched (they lie in tables far larger than the caches).
         cands.clear();
         for b in 0..nb {
-            for (ai, (&u, &l)) in bup[b * na..(b + 1) * na].iter().zip(lb).enumerate() {
-                if u > l {
+            for (ai, &l) in lb.iter().enumerate() {
+                if bound(b, ai) > l {
                     cands.push((b as u32, ai as u32));
                 }
             }
         }
-        let bound = |&(b, ai): &(u32, u32)| bup[b as usize * na + ai as usize];
-        cands.sort_unstable_by(|x, y| x.1.cmp(&y.1).then(bound(y).total_cmp(&bound(x))));
+        // Patch by patch, blocks in order, with the patch's largest bound moved to the front of its run.
+        cands.sort_unstable_by_key(|&(b, ai)| ((ai as u64) << 32) | b as u64);
+        let mut start = 0;
+        while start < cands.len() {
+            let ai = cands[start].1;
+            let mut end = start;
+            let mut top = start;
+            while end < cands.len() && cands[end].1 == ai {
+                if bound(cands[end].0 as usize, ai as usize)
+                    > bound(cands[top].0 as usize, ai as usize)
+                {
+                    top = end;
+                }
+                end += 1;
+            }
+            cands.swap(start, top);
+            start = end;
+        }
         for (i, &(b, ai)) in cands.iter().enumerate() {
             let (b, ai) = (b as usize, ai as usize);
-            if let Some(&(b2, ai2)) = cands.get(i + 1) {
-                let q = self.active[ai2 as usize] as usize;
-                let base = b2 as usize * self.bstride;
-                for &o in &self.offs[q * n..(q + 1) * n] {
-                    for l in (0..BK).step_by(16) {
-                        prefetch(&self.blocks[base + o as usize + l]);
+            // The next candidate's rows, unless it is this patch's and already below its best (then it
+            // will be skipped: with the 8-bit filter most candidates are).
+            let p = self.active[ai] as usize;
+            if let Some(&(b2, ai2)) = cands.get(i + 1)
+                && (ai2 as usize != ai || bound(b2 as usize, ai) >= best[p].0)
+            {
+                let (b2, ai2) = (b2 as usize, ai2 as usize);
+                let q = self.active[ai2] as usize;
+                let base = b2 * self.bstride;
+                for (qt, &u) in parts(b2, ai2).iter().enumerate() {
+                    if u > lb[ai2] {
+                        for &o in &self.offs[q * n..(q + 1) * n] {
+                            for l in (qt * w..(qt + 1) * w).step_by(16) {
+                                prefetch(&self.blocks[base + o as usize + l]);
+                            }
+                        }
                     }
                 }
-                let inv_base = (b2 as usize * self.g + q) * BK;
+                let inv_base = (b2 * self.g + q) * BK;
                 for l in (0..BK).step_by(16) {
                     prefetch(&invn[inv_base + l]);
                 }
             }
-            let p = self.active[ai] as usize;
-            // A block whose bound is below the best score found so far cannot change it (the bound is at
-            // least every score of its block, and an atom replaces the best only when strictly better or
+            // A part whose bound is below the best score found so far cannot change it (the bound is at
+            // least every score of its part, and an atom replaces the best only when strictly better or
             // tied with a lower index; a bound equal to the best may hide such a tie, so it is kept).
-            if bup[b * na + ai] < best[p].0 {
+            if bound(b, ai) < best[p].0 {
                 continue;
             }
             let offs = &self.offs[p * n..(p + 1) * n];
             let r = &self.r[p * n..(p + 1) * n];
             let slice = &self.blocks[b * self.bstride..(b + 1) * self.bstride];
             let bp = b * self.g + p;
-            let inv_base = bp * BK;
-            let a = match &mut lazy {
-                // The block's norms are only bounded: computed now, exactly as the first sweep of the f32
-                // kernel computes them (the norms do not depend on the residual; any lane width gives
-                // the same values), and kept for the later sweeps.
-                Some((sinvn, kap)) if kap[bp] != 1.0 => {
-                    let (a, q) = block_correlations::<true, true, 16>(slice, offs, r);
-                    let inv: &mut [f32; BK] = (&mut invn[inv_base..inv_base + BK])
-                        .try_into()
-                        .expect("norm block");
-                    inverse_norms(&q, inv);
-                    sqrt_max(inv, &mut sinvn[inv_base..inv_base + BK]);
-                    kap[bp] = 1.0;
-                    a
-                }
-                _ => block_correlations::<true, false, BK>(slice, offs, r).0,
-            };
-            let inv: &[f32; BK] = invn[inv_base..inv_base + BK]
-                .try_into()
-                .expect("norm block");
             let sel = &self.sel[p * self.cap..p * self.cap + self.nsel[p] as usize];
-            update_best(&a, inv, b, sel, &mut best[p]);
+            for (qt, &u) in parts(b, ai).iter().enumerate() {
+                if u <= lb[ai] || u < best[p].0 {
+                    continue;
+                }
+                let l0 = qt * w;
+                let lanes = bp * BK + l0..bp * BK + l0 + w;
+                let a = match &mut lazy {
+                    // The part's norms are only bounded: computed now, exactly as the first sweep of the
+                    // f32 kernel computes them (the norms do not depend on the residual; any lane width
+                    // gives the same values), and kept for the later sweeps.
+                    Some((sinvn, kap)) if kap[bp * Q + qt] != 1.0 => {
+                        let (a, q) = lane_correlations::<true, true, W>(slice, offs, r, l0);
+                        inverse_norms(&q, &mut invn[lanes.clone()]);
+                        sqrt_max(&invn[lanes.clone()], &mut sinvn[lanes.clone()]);
+                        kap[bp * Q + qt] = 1.0;
+                        a
+                    }
+                    _ => lane_correlations::<true, false, W>(slice, offs, r, l0).0,
+                };
+                let inv: &[f32; W] = invn[lanes].try_into().expect("norm part");
+                update_best_lanes(&a, inv, b * BK + l0, sel, &mut best[p]);
+            }
         }
     }
 }

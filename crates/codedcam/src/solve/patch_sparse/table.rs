@@ -28,6 +28,10 @@ pub(crate) enum Rows {
         /// Whether the later sweeps may also multiply in half precision (AVX512-FP16 detected and the table's
         /// values small enough that no half-precision sum can overflow).
         fp16: bool,
+        /// The table in 8 bits for the later sweeps of the AVX2 filter (built with the bfloat16 one, unless
+        /// `CODEDCAM_NO_INT8` is set or a value is out of its range).
+        #[cfg(target_arch = "x86_64")]
+        q8: Option<super::kernels::int8::Q8Table>,
         patterns: usize,
     },
     /// The dictionary regrouped as `dt[((b·T + t)·n + j)·BK + lane]`; rows are formed per patch.
@@ -128,10 +132,21 @@ impl<'a> Problem<'a> {
                 });
             let half = to_half(&table, n, Isa::of(kernel));
             let fp16 = !half.is_empty() && kernel == Kernel::Fp16 && fp16_allowed(&table, n, np);
+            #[cfg(target_arch = "x86_64")]
+            let q8 = if !half.is_empty()
+                && Isa::of(kernel) == Isa::Avx2
+                && std::env::var_os("CODEDCAM_NO_INT8").is_none()
+            {
+                super::kernels::int8::Q8Table::new(&table, n * np, nb)
+            } else {
+                None
+            };
             Rows::Table {
                 table,
                 half,
                 fp16,
+                #[cfg(target_arch = "x86_64")]
+                q8,
                 patterns: np,
             }
         } else {

@@ -45,10 +45,28 @@ fn case(t: usize, h: usize, w: usize, m: usize, k: usize, bump: usize, seed: u64
     }
 }
 
-/// Solves `c` with `kernel`; `half`: `false` drops the half-precision table (exact sweeps only), and
-/// `fp16 = false` keeps the f16 filter but not the AVX512-FP16 arithmetic. Returns the video and which
-/// filter ran (`0` none, `1` f16 table, `2` AVX512-FP16).
-fn solve(c: &Case, kernel: Kernel, half: bool, fp16: bool) -> (Array3<f32>, u8) {
+/// Which filter a test solve keeps: none (exact sweeps only), the half-precision table alone, the 8-bit
+/// table of the AVX2 filter's later sweeps as well (where it is built), or the AVX512-FP16 arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Filter {
+    Exact,
+    Half,
+    Int8,
+    Fp16,
+}
+
+/// Which filter a solve ran: none, the half-precision table (later sweeps in bfloat16 / f16), the AVX512-FP16
+/// arithmetic, or the 8-bit table (with the count of its patch sweeps, and of all patch sweeps).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Used {
+    None,
+    Half,
+    Fp16,
+    Int8 { int8: u64, all: u64 },
+}
+
+/// Solves `c` with `kernel`, keeping the tables of `filter` (and dropping the others).
+fn solve(c: &Case, kernel: Kernel, filter: Filter) -> (Array3<f32>, Used) {
     let p = PatchSparseParams::default();
     let (t, h, w) = c.mask.dim();
     let grid = PatchGrid::new(h, w, c.m, p.stride).unwrap();
@@ -64,23 +82,45 @@ fn solve(c: &Case, kernel: Kernel, half: bool, fp16: bool) -> (Array3<f32>, u8) 
         Rows::Table {
             half: hb, fp16: f, ..
         } => {
-            if !half {
+            if filter == Filter::Exact {
                 *hb = LineBuf::default();
             }
-            if !fp16 {
+            if filter != Filter::Fp16 {
                 *f = false;
             }
             match (hb.is_empty(), *f) {
-                (true, _) => 0,
-                (false, false) => 1,
-                (false, true) => 2,
+                (true, _) => Used::None,
+                (false, false) => Used::Half,
+                (false, true) => Used::Fp16,
             }
         }
         Rows::Direct { .. } => panic!("a bump mask takes the table path"),
     };
+    #[cfg(target_arch = "x86_64")]
+    if let Rows::Table { q8, .. } = &mut pb.rows
+        && filter != Filter::Int8
+    {
+        *q8 = None;
+    }
     let mut out = Array3::<f32>::zeros((t, h, w));
-    pb.solve(&grid, None, out.view_mut());
+    let stats = pb.solve(&grid, None, out.view_mut());
+    let used = if stats.int8_passes > 0 {
+        Used::Int8 {
+            int8: stats.int8_passes,
+            all: stats.passes,
+        }
+    } else {
+        used
+    };
     (out, used)
+}
+
+/// Whether the 8-bit filter should run with `kernel` (AVX2, the half-precision table built and
+/// `CODEDCAM_NO_INT8` unset).
+fn int8_expected(kernel: Kernel) -> bool {
+    kernel == Kernel::Avx2
+        && std::env::var_os("CODEDCAM_NO_HALF").is_none()
+        && std::env::var_os("CODEDCAM_NO_INT8").is_none()
 }
 
 /// Every exact kernel (portable, AVX2, AVX-512) gives the same reconstruction: bitwise for the FMA kernels,
@@ -88,14 +128,14 @@ fn solve(c: &Case, kernel: Kernel, half: bool, fp16: bool) -> (Array3<f32>, u8) 
 #[test]
 fn kernels_agree() {
     let c = case(6, 14, 15, 5, 150, 2, 3);
-    let (scalar, _) = solve(&c, Kernel::Portable, false, false);
+    let (scalar, _) = solve(&c, Kernel::Portable, Filter::Exact);
     let mut fma: Option<(Kernel, Array3<f32>)> = None;
     for kernel in kernels_under_test() {
         if kernel == Kernel::Portable {
             continue;
         }
-        let (out, used) = solve(&c, kernel, false, false);
-        assert_eq!(used, 0);
+        let (out, used) = solve(&c, kernel, Filter::Exact);
+        assert_eq!(used, Used::None);
         let diff = out
             .iter()
             .zip(scalar.iter())
@@ -127,20 +167,34 @@ fn half_precision_filters_are_exact() {
         if kernel == Kernel::Portable {
             continue;
         }
-        let (exact, _) = solve(&c, kernel, false, false);
-        let (f16, used) = solve(&c, kernel, true, false);
-        assert_eq!(used, 1, "{kernel}: the half-precision filter should run");
+        let (exact, _) = solve(&c, kernel, Filter::Exact);
+        let (f16, used) = solve(&c, kernel, Filter::Half);
+        assert_eq!(
+            used,
+            Used::Half,
+            "{kernel}: the half-precision filter should run"
+        );
         assert_eq!(
             exact, f16,
             "{kernel}: the half-precision filter changed the result"
         );
         compared += 1;
         if kernel == Kernel::Fp16 {
-            let (fp16, used) = solve(&c, kernel, true, true);
+            let (fp16, used) = solve(&c, kernel, Filter::Fp16);
             if std::env::var_os("CODEDCAM_NO_FP16").is_none() {
-                assert_eq!(used, 2, "the AVX512-FP16 filter should run");
+                assert_eq!(used, Used::Fp16, "the AVX512-FP16 filter should run");
             }
             assert_eq!(exact, fp16, "the AVX512-FP16 filter changed the result");
+        }
+        if int8_expected(kernel) {
+            let (q8, used) = solve(&c, kernel, Filter::Int8);
+            // Every later sweep of every patch (all but the first of each) ran the 8-bit filter.
+            let patches = PatchGrid::new(16, 19, 5, 1).unwrap().len() as u64;
+            assert!(
+                matches!(used, Used::Int8 { int8, all } if int8 == all - patches),
+                "{kernel}: the 8-bit filter should run every later sweep: {used:?}"
+            );
+            assert_eq!(exact, q8, "{kernel}: the 8-bit filter changed the result");
         }
     }
     if compared == 0 {
@@ -334,7 +388,8 @@ fn half_precision_filters_break_ties_as_the_exact_kernel() {
     assert_filters_exact(&c);
 }
 
-/// Each half-precision filter this processor supports (with and without the AVX512-FP16 arithmetic) gives
+/// Each half-precision filter this processor supports (with and without the 8-bit table and the AVX512-FP16
+/// arithmetic) gives
 /// bitwise the reconstruction of the exact kernel on `c`; on a processor with none (no AVX2 + FMA) there is
 /// nothing to compare, and it says so.
 fn assert_filters_exact(c: &Case) {
@@ -343,13 +398,22 @@ fn assert_filters_exact(c: &Case) {
         if kernel == Kernel::Portable {
             continue;
         }
-        let (exact, _) = solve(c, kernel, false, false);
-        for fp16 in [false, true] {
-            let (filtered, used) = solve(c, kernel, true, fp16);
-            assert!(used >= 1, "{kernel}: the half-precision filter should run");
+        let (exact, _) = solve(c, kernel, Filter::Exact);
+        for filter in [Filter::Half, Filter::Int8, Filter::Fp16] {
+            let (filtered, used) = solve(c, kernel, filter);
+            assert!(
+                used != Used::None,
+                "{kernel}: the half-precision filter should run"
+            );
+            if filter == Filter::Int8 && int8_expected(kernel) {
+                assert!(
+                    matches!(used, Used::Int8 { int8, .. } if int8 > 0),
+                    "{kernel}: the 8-bit filter should run"
+                );
+            }
             assert_eq!(
                 exact, filtered,
-                "{kernel} (fp16 {fp16}): the filter changed the result"
+                "{kernel} ({filter:?}): the filter changed the result"
             );
         }
         compared += 1;
@@ -360,3 +424,4 @@ fn assert_filters_exact(c: &Case) {
         );
     }
 }
+

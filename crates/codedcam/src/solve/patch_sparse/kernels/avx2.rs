@@ -7,6 +7,7 @@
 
 use super::{block_correlations, prefetch, update_best, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
+use crate::solve::patch_sparse::filter::QUARTERS;
 use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
 use core::arch::x86_64::*;
 
@@ -109,7 +110,7 @@ unsafe fn widen(x: __m256i) -> (__m256, __m256) {
 /// # Safety
 /// AVX must be available.
 #[inline(always)]
-unsafe fn hmax(v: __m256) -> f32 {
+pub(crate) unsafe fn hmax(v: __m256) -> f32 {
     // SAFETY: the caller guarantees AVX.
     unsafe {
         let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
@@ -169,7 +170,8 @@ impl Pass<'_> {
         let per_patch = lines.div_ceil(nact);
         assert!(
             sinvn.len() >= self.nb * self.g * BK
-                && kap.len() >= self.nb * self.g
+                && kap.len() >= self.nb * self.g * QUARTERS
+                && bup.len() >= self.nb * nact * QUARTERS
                 && rn.len() >= self.active.len()
         );
         // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see above).
@@ -227,24 +229,26 @@ impl Pass<'_> {
                 let rn = rn[ai] * (1.0 + 1e-6);
                 let marg_abs = _mm256_set1_ps(rn * abs);
                 let marg_rel = _mm256_set1_ps(rn * rel * (1.0 + 1e-6));
-                let mut upv = _mm256_setzero_ps();
-                let mut lov = _mm256_setzero_ps();
+                let z = _mm256_setzero_ps();
+                let mut upq = [z; QUARTERS];
+                let mut loq = [z; QUARTERS];
                 // (|c̃| ± Δ)·√inv with Δ = ‖r‖(√q·rel + abs), √q·√inv ≤ 1 + 2⁻²⁰ (exact norms) or
-                // √inv ≥ 1/√q and κ·√inv ≤ 1/√q (bounded ones), into the block's largest bounds.
-                let mut bound = |a: __m256, sinv: __m256, kv: __m256| {
+                // √inv ≥ 1/√q and κ·√inv ≤ 1/√q (bounded ones), into the largest bounds of the vector's
+                // quarter of the block (vector v of 8 lanes lies in quarter v / 2).
+                let mut bound = |v: usize, a: __m256, sinv: __m256, kv: __m256| {
                     let aabs = _mm256_and_ps(a, magnitude);
                     let marg = _mm256_fmadd_ps(marg_abs, sinv, marg_rel);
-                    upv = _mm256_max_ps(upv, _mm256_fmadd_ps(aabs, sinv, marg));
+                    upq[v / 2] = _mm256_max_ps(upq[v / 2], _mm256_fmadd_ps(aabs, sinv, marg));
                     let lo = _mm256_fmsub_ps(aabs, _mm256_mul_ps(sinv, kv), marg);
-                    lov = _mm256_max_ps(lov, _mm256_max_ps(lo, _mm256_setzero_ps()));
+                    loq[v / 2] = _mm256_max_ps(loq[v / 2], lo);
                 };
+                let kbase = (b * self.g + p) * QUARTERS;
                 if FIRST {
                     // Correlations and squared norms, 32 lanes (two loads per row) at a time, each half's
                     // bounds taken before the next (eight chains, nothing else live across the halves).
                     let kv = _mm256_set1_ps(FIRST_KAPPA);
-                    let mut sure = true;
+                    let mut sure = [true; QUARTERS];
                     for part in 0..2 {
-                        let z = _mm256_setzero_ps();
                         let (mut a0, mut a1, mut a2, mut a3) = (z, z, z, z);
                         let (mut q0, mut q1, mut q2, mut q3) = (z, z, z, z);
                         for ((&o, &rj), &o_next) in offs.iter().zip(r).zip(next_offs) {
@@ -271,20 +275,24 @@ impl Pass<'_> {
                         {
                             // SAFETY: AVX is enabled on this function.
                             let (sinv, known) = unsafe { first_sweep_roots(q) };
-                            sure &= known;
-                            let at = inv_base + 8 * (4 * part + v);
+                            let v = 4 * part + v;
+                            sure[v / 2] &= known;
+                            let at = inv_base + 8 * v;
                             // SAFETY: at + 8 <= inv_base + BK <= sinvn.len() (asserted above).
                             unsafe { _mm256_storeu_ps(sinvn.as_mut_ptr().add(at), sinv) };
-                            bound(a, sinv, kv);
+                            bound(v, a, sinv, kv);
                         }
                     }
-                    // A lane unsure of its side of the norm threshold: no lower bound from this block.
-                    kap[b * self.g + p] = if sure { FIRST_KAPPA } else { 0.0 };
-                    if !sure {
-                        lov = _mm256_setzero_ps();
+                    // A quarter with a lane unsure of its side of the norm threshold: no lower bound
+                    // from it.
+                    for (qt, &ok) in sure.iter().enumerate() {
+                        kap[kbase + qt] = if ok { FIRST_KAPPA } else { 0.0 };
+                        if !ok {
+                            loq[qt] = z;
+                        }
                     }
                 } else {
-                    let mut acc = [_mm256_setzero_ps(); 8];
+                    let mut acc = [z; 8];
                     for ((&o, &rj), &o_next) in offs.iter().zip(r).zip(next_offs) {
                         fetch_next(o_next);
                         let c = _mm256_set1_ps(rj);
@@ -295,19 +303,50 @@ impl Pass<'_> {
                             acc[2 * v + 1] = _mm256_fmadd_ps(hi, c, acc[2 * v + 1]);
                         }
                     }
-                    let kv = _mm256_set1_ps(kap[b * self.g + p]);
                     for (v, &a) in acc.iter().enumerate() {
+                        let kv = _mm256_set1_ps(kap[kbase + v / 2]);
                         // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
                         let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
-                        bound(a, sinv, kv);
+                        bound(v, a, sinv, kv);
                     }
                 }
                 // SAFETY: AVX is enabled on this function.
-                let (up, lo) = unsafe { (hmax(upv), hmax(lov)) };
-                bup[b * nact + ai] = up * up * (1.0 + 1e-5);
-                lb[ai] = lb[ai].max(lo * lo * (1.0 - 1e-4));
+                unsafe {
+                    store_bounds(
+                        &upq,
+                        &loq,
+                        &mut bup[(b * nact + ai) * QUARTERS..],
+                        &mut lb[ai],
+                    )
+                };
             }
         }
+    }
+}
+
+/// Writes a (block, patch)'s bounds from the filters' per-lane bounds on `√score`: the squares of each
+/// quarter's largest upper bound into `bup` (with slack for the f32 rounding of the scores) and the square
+/// of the largest lower bound (none below zero) into the patch's `lb`, if larger.
+///
+/// # Safety
+/// AVX must be available.
+#[inline(always)]
+pub(crate) unsafe fn store_bounds(
+    upq: &[__m256; QUARTERS],
+    loq: &[__m256; QUARTERS],
+    bup: &mut [f32],
+    lb: &mut f32,
+) {
+    // SAFETY: the caller guarantees AVX.
+    unsafe {
+        let mut lov = _mm256_setzero_ps();
+        for (qt, (&u, &l)) in upq.iter().zip(loq).enumerate() {
+            let up = hmax(u);
+            bup[qt] = up * up * (1.0 + 1e-5);
+            lov = _mm256_max_ps(lov, l);
+        }
+        let lo = hmax(lov);
+        *lb = lb.max(lo * lo * (1.0 - 1e-4));
     }
 }
 

@@ -87,7 +87,7 @@ pub(crate) fn block_correlations<const FMA: bool, const NORMS: bool, const W: us
 /// [`block_correlations`] of the lanes `l0..l0 + W`.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn lane_correlations<const FMA: bool, const NORMS: bool, const W: usize>(
+pub(crate) fn lane_correlations<const FMA: bool, const NORMS: bool, const W: usize>(
     slice: &[f32],
     offs: &[u32],
     r: &[f32],
@@ -154,7 +154,7 @@ fn lane_correlations<const FMA: bool, const NORMS: bool, const W: usize>(
 /// The inverse squared column norms `1/q` of a block's atoms, 0 for those at most [`MIN_COLUMN_NORM_SQ`]
 /// (never selected).
 #[inline(always)]
-pub(crate) fn inverse_norms(q: &[f32; BK], inv: &mut [f32; BK]) {
+pub(crate) fn inverse_norms(q: &[f32], inv: &mut [f32]) {
     for (i, &v) in inv.iter_mut().zip(q) {
         *i = if v > MIN_COLUMN_NORM_SQ { 1.0 / v } else { 0.0 };
     }
@@ -171,8 +171,21 @@ pub(crate) fn update_best(
     sel: &[u32],
     best: &mut (f32, u32),
 ) {
-    let mut score = [0f32; BK];
-    for l in 0..BK {
+    update_best_lanes(a, inv, b * BK, sel, best);
+}
+
+/// [`update_best`] with the `W` atoms `first..first + W` (their correlations `a`, inverse squared norms
+/// `inv`): the same comparisons atom by atom, so a block's atoms may come in any grouping.
+#[inline(always)]
+pub(crate) fn update_best_lanes<const W: usize>(
+    a: &[f32; W],
+    inv: &[f32; W],
+    first: usize,
+    sel: &[u32],
+    best: &mut (f32, u32),
+) {
+    let mut score = [0f32; W];
+    for l in 0..W {
         score[l] = a[l] * a[l] * inv[l];
     }
     let (mut bs, mut bi) = *best;
@@ -181,7 +194,7 @@ pub(crate) fn update_best(
         .fold(0u32, |c, &v| c + (v >= bs && v > 0.0) as u32);
     if beats > 0 {
         for (l, &v) in score.iter().enumerate() {
-            let kk = (b * BK + l) as u32;
+            let kk = (first + l) as u32;
             if (v > bs || (v == bs && v > 0.0 && kk < bi)) && !sel.contains(&kk) {
                 bs = v;
                 bi = kk;
@@ -355,4 +368,6 @@ pub(crate) mod avx2;
 pub(crate) mod avx512;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod fp16;
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod int8;
 pub(crate) mod portable;

@@ -1,0 +1,797 @@
+//! The 8-bit filter of the AVX2 kernel's later sweeps: the table quantised to one byte per value with one
+//! scale per row, the residual to 7 bits with that scale folded in, and exact integer dot products
+//! (`vpmaddubsw`, 32 products per instruction, then `vpmaddwd`), so that a row of a block is one cache line
+//! (half the bytes of the bfloat16 table, which the first sweep still reads, as it also bounds the norms).
+//! The integer sums carry no rounding at all; the two quantisations give a rigorous margin per patch
+//! ([`quantise_residuals`]), and phase 2 recomputes the candidate blocks exactly, as for every filter.
+
+use super::avx2::store_bounds;
+use super::Pass;
+use crate::solve::patch_sparse::filter::QUARTERS;
+use crate::solve::patch_sparse::table::LineBuf;
+use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
+use core::arch::x86_64::*;
+use rayon::prelude::*;
+
+/// The largest magnitude of a quantised residual value: a pair of products of table bytes (at most 255,
+/// the values offset by 128) with it stays within `i16` (`2·255·63 = 32 130`), so `vpmaddubsw` never
+/// saturates.
+const R_MAX: f64 = 63.0;
+
+/// Largest table value the 8-bit table is built for (larger ones keep the bfloat16 filter).
+const LIMIT: f32 = 1.0e18;
+/// Smallest nonzero row maximum the 8-bit table is built for (its scale stays a normal f32 far from
+/// underflow).
+const TINY: f32 = 1.0e-18;
+
+/// Positions per group of the kernel: four rows' bytes are interleaved into one 32-bit lane per atom.
+pub(crate) const GROUP: usize = 4;
+
+/// The table of a gathered problem in 8 bits: `bytes[b·bstride + row·64 + 32·h + slot(a)]` holds
+/// `round(value/σ_row) + 128` for atom `32·h + a` of the block's row, with `σ_row` (`scale`) the row's
+/// largest magnitude over all blocks divided by 127, and `slot` the order in which the kernel's two
+/// interleaving steps leave the atoms in natural order ([`slot`]).
+pub(crate) struct Q8Table {
+    pub(crate) bytes: LineBuf<u8>,
+    /// `σ` per row of a block (`j·P + pattern`).
+    pub(crate) scale: Vec<f32>,
+}
+
+/// Where atom `a` (`0..32`) of a half row lies in the 32 bytes: after `vpunpck{l,h}bw` of two rows and
+/// `vpunpck{l,h}wd` of two such pairs, the four 32-bit lanes of each 128-bit half of result `i` hold bytes
+/// `4i..4i + 4` of that half of the rows.
+pub(crate) fn slot(a: usize) -> usize {
+    let (i, l) = (a / 8, a % 8);
+    4 * i + l % 4 + 16 * (l / 4)
+}
+
+impl Q8Table {
+    /// Quantises `table` (`nb` blocks of `rows` rows of `BK` values), or `None` when a value is not finite,
+    /// above `1e18` in magnitude or a row's largest is below `1e-18` (then the bfloat16 filter runs every
+    /// sweep).
+    pub(crate) fn new(table: &[f32], rows: usize, nb: usize) -> Option<Q8Table> {
+        let bstride = rows * BK;
+        assert_eq!(table.len(), nb * bstride);
+        let maxima = table
+            .par_chunks(bstride)
+            .map(|blk| {
+                blk.chunks_exact(BK)
+                    .map(|row| row.iter().fold(0f32, |a, &v| a.max(v.abs())))
+                    .collect::<Vec<f32>>()
+            })
+            .reduce(
+                || vec![0f32; rows],
+                |a, b| a.iter().zip(&b).map(|(x, y)| x.max(*y)).collect(),
+            );
+        if table.iter().any(|v| !v.is_finite())
+            || maxima.iter().any(|&m| m > LIMIT || (m > 0.0 && m < TINY))
+        {
+            return None;
+        }
+        // σ·127 ≥ the row's largest magnitude (rounded up past f32's rounding), so every value maps into
+        // [−127, 127].
+        let scale: Vec<f32> = maxima
+            .iter()
+            .map(|&m| (m as f64 / 127.0 * (1.0 + 1e-6)) as f32)
+            .collect();
+        let mut bytes = LineBuf::<u8>::zeroed(table.len());
+        bytes
+            .par_chunks_mut(BK)
+            .zip(table.par_chunks(BK))
+            .enumerate()
+            .for_each(|(i, (dst, src))| {
+                let sigma = scale[i % rows] as f64;
+                for h in 0..2 {
+                    for a in 0..32 {
+                        let v = src[32 * h + a] as f64;
+                        let q = if sigma > 0.0 {
+                            (v / sigma).round().clamp(-127.0, 127.0)
+                        } else {
+                            0.0
+                        };
+                        dst[32 * h + slot(a)] = (q as i32 + 128) as u8;
+                    }
+                }
+            });
+        Some(Q8Table { bytes, scale })
+    }
+}
+
+/// What the 8-bit kernel needs of one active patch: the quantised residual's offset correction
+/// (`128·Σr̂`), its scale `Δ`, and the margins of the correlations, `|c − c̃| ≤ abs + rel·√q`.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct Q8Patch {
+    pub(crate) corr: i32,
+    pub(crate) delta: f32,
+    pub(crate) abs: f32,
+    pub(crate) rel: f32,
+}
+
+/// Quantises the residuals of the active patches for the 8-bit kernel: per patch, `v_j = r_j·σ_j` (the
+/// scale of row `j`), `Δ ≥ max|v_j|/63` and `r̂_j = round(v_j/Δ)`, packed four to a word (`rq`,
+/// `[active][group]`, rows past `n` zero), the row offsets padded to whole groups (`offs8`,
+/// `[active][group·4]`), with [`Q8Patch`]. Returns `false` when a patch's numbers leave the range the
+/// margins are argued for (then the sweep keeps the bfloat16 filter).
+///
+/// The margins. The kernel computes `X = Σ r̂_j q_j` exactly in integers (`q_j` the table's bytes less 128),
+/// then `c̃ = fl(Δ·X)`. With `a_j` the f32 table's values (`|a_j − σ_j q_j| ≤ σ_j/2`, [`Q8Table::new`]) and
+/// `e_j = v_j − Δ r̂_j` (computed exactly), `c − Δ·X = Σ r_j (a_j − σ_j q_j) + Σ e_j q_j`, and writing
+/// `q_j = a_j/σ_j + t_j` (`|t_j| ≤ ½`; rows with `σ_j = 0` are zero and drop out),
+/// `|c − Δ·X| ≤ ½Σ|r_j|σ_j + ‖(e_j/σ_j)‖·√q + ½Σ|e_j|` (Cauchy–Schwarz, `√q` the column's norm). The final
+/// rounding adds `2⁻²⁴·|Δ·X| ≤ 2⁻²⁴·63Δ·Σ|q_j| ≤ 4·10⁻⁶·Δ·(√q·√(Σσ_j⁻²) + n/2)`, and the f32 kernel's own
+/// sum differs from `c` by at most `2nε·‖r‖·√q`. So `|c_f32 − c̃| ≤ abs + rel·√q` with
+/// `abs = 0.5001·Σ|r_j|σ_j + 0.50005·Σ|e_j| + 2·10⁻⁶·Δ·n` and
+/// `rel = 1.0001·‖e/σ‖ + 4·10⁻⁶·Δ·√(Σσ_j⁻²) + 2nε·‖r‖`, both rounded up by `1 + 10⁻⁶ + 2nε` (which also covers
+/// `√q` against the norm the f32 kernel computes). The f64 arithmetic of these sums is exact or within
+/// `2⁻⁵⁰` relative, far inside the factors.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn quantise_residuals(
+    active: &[u32],
+    n: usize,
+    r: &[f32],
+    offs: &[u32],
+    scale: &[f32],
+    rn: &[f32],
+    rq: &mut [u32],
+    offs8: &mut [u32],
+    meta: &mut [Q8Patch],
+) -> bool {
+    let groups = n.div_ceil(GROUP);
+    for (ai, &p) in active.iter().enumerate() {
+        let p = p as usize;
+        let (r, offs) = (&r[p * n..(p + 1) * n], &offs[p * n..(p + 1) * n]);
+        let mut vmax = 0f64;
+        let (mut l1, mut inv_sq) = (0f64, 0f64);
+        for (&rj, &o) in r.iter().zip(offs) {
+            let sigma = scale[o as usize / BK] as f64;
+            let v = rj as f64 * sigma;
+            vmax = vmax.max(v.abs());
+            l1 += v.abs();
+            if sigma > 0.0 {
+                inv_sq += 1.0 / (sigma * sigma);
+            }
+        }
+        let delta = if vmax > 0.0 {
+            let d = vmax / R_MAX;
+            let mut d32 = d as f32;
+            if (d32 as f64) < d {
+                d32 = f32::from_bits(d32.to_bits() + 1);
+            }
+            d32
+        } else {
+            1.0
+        };
+        if !(delta.is_finite() && delta.is_normal()) {
+            return false;
+        }
+        let dd = delta as f64;
+        let inv_dd = 1.0 / dd;
+        let mut sum = 0i32;
+        let words = &mut rq[ai * groups..(ai + 1) * groups];
+        words.fill(0);
+        // Rows past n repeat the last one (with a zero residual).
+        let padded = &mut offs8[ai * groups * GROUP..(ai + 1) * groups * GROUP];
+        padded[..n].copy_from_slice(offs);
+        let last = offs[n - 1];
+        padded[n..].fill(last);
+        // The residual's rounding errors e_j = v_j − Δ·r̂_j: Σ|e_j| and Σ(e_j/σ_j)².
+        let (mut e1, mut e_sq) = (0f64, 0f64);
+        for (j, (&rj, &o)) in r.iter().zip(offs).enumerate() {
+            let sigma = scale[o as usize / BK] as f64;
+            let v = rj as f64 * sigma;
+            // Nearest integer (any integer within reach is valid: the margins use the actual errors).
+            const SHIFT: f64 = 6755399441055744.0; // 1.5·2⁵²
+            let q = ((v * inv_dd + SHIFT) - SHIFT).clamp(-R_MAX, R_MAX) as i32;
+            sum += q;
+            words[j / GROUP] |= ((q as i8 as u8) as u32) << (8 * (j % GROUP));
+            let e = (v - dd * q as f64).abs();
+            e1 += e;
+            if sigma > 0.0 {
+                e_sq += (e / sigma) * (e / sigma);
+            }
+        }
+        let eps = 2f64.powi(-24);
+        // Table: ½Σ|r_j|σ_j. Residual: Σ e_j q_j with q_j = a_j/σ_j + t_j, |t_j| ≤ ½, is at most
+        // √q·‖e/σ‖ + ½Σ|e_j|. Final rounding of c̃: 2⁻²⁴·63Δ·Σ|q_j| ≤ 4·10⁻⁶·Δ·(√q·√Σσ⁻² + n/2). The f32
+        // kernel's own sum: 2nε·‖r‖·√q.
+        let abs = 0.5001 * l1 + 1.0001 * 0.5 * e1 + 4e-6 * dd * n as f64 * 0.5;
+        let rel =
+            1.0001 * e_sq.sqrt() + 4e-6 * dd * inv_sq.sqrt() + 2.0 * n as f64 * eps * rn[ai] as f64;
+        let up = |x: f64| (x * (1.0 + 1e-6 + 2.0 * n as f64 * eps)) as f32;
+        let (abs, rel) = (up(abs), up(rel));
+        // Every bound the kernel squares stays finite: |c̃| ≤ 127·n·max|v| (plus the margins), and
+        // `s ≤ 2/√MIN_COLUMN_NORM_SQ` bounds every `1/√q` estimate of a visible atom.
+        let smax = 2.0 / (MIN_COLUMN_NORM_SQ as f64).sqrt();
+        let top = (vmax * 127.0 * n as f64 + abs as f64) * smax + rel as f64;
+        if !(abs.is_finite() && rel.is_finite() && top * top < 1e36) {
+            return false;
+        }
+        meta[ai] = Q8Patch {
+            corr: 128 * sum,
+            delta,
+            abs,
+            rel,
+        };
+    }
+    true
+}
+
+impl Pass<'_> {
+    /// Phase 1 of the 8-bit filter (later sweeps of the AVX2 kernel): per block and active patch, the
+    /// correlations `c̃` in integers from [`Q8Table`] and the residuals [`quantise_residuals`] wrote, and
+    /// from them the block's upper bound and the sweep's lower bound as the bfloat16 filter draws them
+    /// ([`Pass::bounds_bf16_avx2`]), with this patch's margins.
+    ///
+    /// # Safety
+    /// AVX2 and FMA must be available; every row `offs + BK` of the active patches lies inside its block,
+    /// `q8` holds `nb` blocks of `bstride` bytes, `rq` / `offs8` / `meta` the active patches' quantised
+    /// residuals, padded offsets and margins ([`quantise_residuals`]), and
+    /// `sinvn` / `kap` `nb·g·BK` / `nb·g·4` values (filled by a first sweep), `n ≤ 1000` (so that `|X| < 2²⁴` is
+    /// exact in f32).
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) unsafe fn bounds_i8_avx2(
+        &self,
+        q8: &[u8],
+        rq: &[u32],
+        offs8: &[u32],
+        meta: &[Q8Patch],
+        sinvn: &[f32],
+        kap: &[f32],
+        bup: &mut [f32],
+        lb: &mut [f32],
+    ) {
+        const { assert!(BK == 64) };
+        let n = self.n;
+        let groups = n.div_ceil(GROUP);
+        let nact = self.active.len().max(1);
+        let lines = self.bstride.div_ceil(64);
+        let per_patch = lines.div_ceil(nact);
+        assert!(
+            q8.len() >= self.nb * self.bstride
+                && sinvn.len() >= self.nb * self.g * BK
+                && kap.len() >= self.nb * self.g * QUARTERS
+                && bup.len() >= self.nb * nact * QUARTERS
+                && rq.len() >= self.active.len() * groups
+                && offs8.len() >= self.active.len() * groups * GROUP
+                && meta.len() >= self.active.len()
+                && n > 0
+                && n <= 1000
+        );
+        let magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+        let ones = _mm256_set1_epi16(1);
+        for b in 0..self.nb {
+            let qslice = &q8[b * self.bstride..(b + 1) * self.bstride];
+            let next = if b + 1 < self.nb {
+                &q8[(b + 1) * self.bstride..(b + 2) * self.bstride]
+            } else {
+                &q8[0..0]
+            };
+            let mut cursor = 0usize;
+            for (ai, &p) in self.active.iter().enumerate() {
+                let p = p as usize;
+                if let Some(&q) = self.active.get(ai + 2) {
+                    let base = (b * self.g + q as usize) * BK;
+                    for l in (0..BK).step_by(16) {
+                        super::prefetch(&sinvn[base + l]);
+                    }
+                }
+                for _ in 0..per_patch {
+                    if cursor < next.len() {
+                        // SAFETY: cursor < next.len(); prefetching never faults.
+                        unsafe {
+                            _mm_prefetch(next.as_ptr().add(cursor) as *const i8, _MM_HINT_T1);
+                        }
+                        cursor += 64;
+                    }
+                }
+                let span = groups * GROUP;
+                let offs = &offs8[ai * span..(ai + 1) * span];
+                let next_offs = if ai + 1 < self.active.len() {
+                    &offs8[(ai + 1) * span..(ai + 2) * span]
+                } else {
+                    offs
+                };
+                let qp = qslice.as_ptr();
+                // SAFETY: every offset + BK is within the block (the caller's contract).
+                let half_row = |o: u32, h: usize| unsafe {
+                    _mm256_loadu_si256(qp.add(o as usize + 32 * h) as *const __m256i)
+                };
+                let words = &rq[ai * groups..(ai + 1) * groups];
+                let z = _mm256_setzero_si256();
+                let mut acc = [z; 8];
+                for ((&word, o), on) in words
+                    .iter()
+                    .zip(offs.chunks_exact(GROUP))
+                    .zip(next_offs.chunks_exact(GROUP))
+                {
+                    let (o0, o1, o2, o3) = (o[0], o[1], o[2], o[3]);
+                    // The next patch's rows (one cache line each), a patch ahead.
+                    for &x in on {
+                        // SAFETY: x + BK is within the block; prefetching never faults.
+                        unsafe { _mm_prefetch(qp.add(x as usize) as *const i8, _MM_HINT_T0) };
+                    }
+                    let rr = _mm256_set1_epi32(word as i32);
+                    for h in 0..2 {
+                        let (a, bb, c, d) = (
+                            half_row(o0, h),
+                            half_row(o1, h),
+                            half_row(o2, h),
+                            half_row(o3, h),
+                        );
+                        let ab_lo = _mm256_unpacklo_epi8(a, bb);
+                        let ab_hi = _mm256_unpackhi_epi8(a, bb);
+                        let cd_lo = _mm256_unpacklo_epi8(c, d);
+                        let cd_hi = _mm256_unpackhi_epi8(c, d);
+                        let x = [
+                            _mm256_unpacklo_epi16(ab_lo, cd_lo),
+                            _mm256_unpackhi_epi16(ab_lo, cd_lo),
+                            _mm256_unpacklo_epi16(ab_hi, cd_hi),
+                            _mm256_unpackhi_epi16(ab_hi, cd_hi),
+                        ];
+                        for (i, &xi) in x.iter().enumerate() {
+                            let pairs = _mm256_maddubs_epi16(xi, rr);
+                            acc[4 * h + i] =
+                                _mm256_add_epi32(acc[4 * h + i], _mm256_madd_epi16(pairs, ones));
+                        }
+                    }
+                }
+                let m = meta[ai];
+                let corr = _mm256_set1_epi32(m.corr);
+                let delta = _mm256_set1_ps(m.delta);
+                let marg_abs = _mm256_set1_ps(m.abs);
+                let marg_rel = _mm256_set1_ps(m.rel);
+                let kbase = (b * self.g + p) * QUARTERS;
+                let inv_base = (b * self.g + p) * BK;
+                let zf = _mm256_setzero_ps();
+                let mut upq = [zf; QUARTERS];
+                let mut loq = [zf; QUARTERS];
+                for (v, &a) in acc.iter().enumerate() {
+                    let kv = _mm256_set1_ps(kap[kbase + v / 2]);
+                    let c = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(a, corr)), delta);
+                    // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
+                    let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
+                    let aabs = _mm256_and_ps(c, magnitude);
+                    let marg = _mm256_fmadd_ps(marg_abs, sinv, marg_rel);
+                    upq[v / 2] = _mm256_max_ps(upq[v / 2], _mm256_fmadd_ps(aabs, sinv, marg));
+                    let lo = _mm256_fmsub_ps(aabs, _mm256_mul_ps(sinv, kv), marg);
+                    loq[v / 2] = _mm256_max_ps(loq[v / 2], lo);
+                }
+                // SAFETY: AVX is enabled on this function.
+                unsafe {
+                    store_bounds(
+                        &upq,
+                        &loq,
+                        &mut bup[(b * nact + ai) * QUARTERS..],
+                        &mut lb[ai],
+                    )
+                };
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cpu::Kernel;
+    use crate::solve::patch_sparse::kernels::block_correlations;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// One patch's problem: a table of `nb` blocks of `rows` rows, the patch's row offsets and residual.
+    struct Setup {
+        table: Vec<f32>,
+        rows: usize,
+        nb: usize,
+        offs: Vec<u32>,
+        r: Vec<f32>,
+    }
+
+    /// `nb` blocks of `rows` rows, each row's values uniform within its own scale (`scale(row)`), and a
+    /// patch of `n` rows drawn at random (repeats allowed) with residual values `resid(j)`.
+    fn setup(
+        rng: &mut ChaCha8Rng,
+        n: usize,
+        rows: usize,
+        nb: usize,
+        scale: impl Fn(&mut ChaCha8Rng, usize) -> f32,
+        resid: impl Fn(&mut ChaCha8Rng, usize) -> f32,
+    ) -> Setup {
+        let scales: Vec<f32> = (0..rows).map(|i| scale(rng, i)).collect();
+        let table: Vec<f32> = (0..nb * rows * BK)
+            .map(|i| scales[(i / BK) % rows] * rng.random_range(-1.0f32..1.0))
+            .collect();
+        let offs: Vec<u32> = (0..n)
+            .map(|_| (rng.random_range(0..rows) * BK) as u32)
+            .collect();
+        let r: Vec<f32> = (0..n).map(|j| resid(rng, j)).collect();
+        Setup {
+            table,
+            rows,
+            nb,
+            offs,
+            r,
+        }
+    }
+
+    /// `c̃` of one block's 64 atoms as the kernel defines it, in scalar arithmetic: the exact integer sum
+    /// `X = Σ r̂_j q_j` (bytes read back through [`slot`]), then `fl(Δ·X)`.
+    fn reference(
+        q8: &Q8Table,
+        bstride: usize,
+        b: usize,
+        n: usize,
+        words: &[u32],
+        offs: &[u32],
+        delta: f32,
+    ) -> [f32; BK] {
+        let mut c = [0f32; BK];
+        for (k, ck) in c.iter_mut().enumerate() {
+            let (h, a) = (k / 32, k % 32);
+            let mut x = 0i64;
+            for j in 0..n {
+                let rj = (words[j / GROUP] >> (8 * (j % GROUP))) as u8 as i8 as i64;
+                let byte = q8.bytes[b * bstride + offs[j] as usize + 32 * h + slot(a)] as i64;
+                x += rj * (byte - 128);
+            }
+            *ck = (x as f32) * delta;
+        }
+        c
+    }
+
+    /// Quantises `s`'s residual as one active patch: the words, padded offsets and margins.
+    fn quantise(s: &Setup, q8: &Q8Table) -> (Vec<u32>, Vec<u32>, Q8Patch) {
+        let n = s.r.len();
+        let groups = n.div_ceil(GROUP);
+        let rn =
+            s.r.iter()
+                .map(|&v| (v as f64) * (v as f64))
+                .sum::<f64>()
+                .sqrt() as f32;
+        let (mut rq, mut offs8, mut meta) = (
+            vec![0; groups],
+            vec![0; groups * GROUP],
+            [Q8Patch::default()],
+        );
+        assert!(quantise_residuals(
+            &[0],
+            n,
+            &s.r,
+            &s.offs,
+            &q8.scale,
+            &[rn],
+            &mut rq,
+            &mut offs8,
+            &mut meta
+        ));
+        (rq, offs8, meta[0])
+    }
+
+    /// The slot order takes each of the 32 bytes of a half row once, and the first eight atoms to the
+    /// first lanes of both 128-bit halves.
+    #[test]
+    fn slots_are_a_permutation() {
+        let mut seen = [false; 32];
+        for a in 0..32 {
+            assert!(!seen[slot(a)]);
+            seen[slot(a)] = true;
+        }
+        assert_eq!(
+            (0..8).map(slot).collect::<Vec<_>>(),
+            [0, 1, 2, 3, 16, 17, 18, 19]
+        );
+    }
+
+    /// The table's bytes are `round(v/σ) + 128` within `[1, 255]`, each value within `σ/2` of `σ·q`, zero
+    /// rows are 128 with `σ = 0`, and a value that is not finite, too large or too small refuses the table.
+    #[test]
+    fn the_table_rounds_within_half_a_step_and_refuses_what_it_cannot_hold() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (rows, nb) = (7, 3);
+        let s = setup(
+            &mut rng,
+            4,
+            rows,
+            nb,
+            |rng, i| {
+                if i == 3 {
+                    0.0
+                } else {
+                    10f32.powf(rng.random_range(-6.0..6.0))
+                }
+            },
+            |_, _| 1.0,
+        );
+        let q8 = Q8Table::new(&s.table, rows, nb).unwrap();
+        assert_eq!(q8.scale[3], 0.0);
+        for (i, &v) in s.table.iter().enumerate() {
+            let (row, lane) = ((i / BK) % rows, i % BK);
+            let at = i / BK * BK + 32 * (lane / 32) + slot(lane % 32);
+            let byte = q8.bytes[at];
+            assert!(byte >= 1, "value {i}");
+            let q = byte as f64 - 128.0;
+            let sigma = q8.scale[row] as f64;
+            assert!(
+                (v as f64 - sigma * q).abs() <= sigma * 0.5 * (1.0 + 1e-9),
+                "value {i}: {v} vs {sigma}·{q}"
+            );
+        }
+        for bad in [f32::NAN, f32::INFINITY, -1e19, 1e-20] {
+            let mut t = s.table.clone();
+            if bad == 1e-20 {
+                // A row whose largest magnitude, over every block, is tiny.
+                for b in 0..nb {
+                    t[(b * rows + 1) * BK..(b * rows + 2) * BK].fill(bad);
+                }
+            } else {
+                t[5 * BK + 7] = bad;
+            }
+            assert!(Q8Table::new(&t, rows, nb).is_none(), "{bad}");
+        }
+        assert!(Q8Table::new(&s.table, rows, nb).is_some());
+    }
+
+    /// The AVX2 kernel computes exactly the reference `c̃` (so the bytes' order, the offset correction and
+    /// the integer sums are right) and draws its bounds from it: with zero margins, each quarter's upper
+    /// bound is bitwise `max (|c̃|·s)²·(1 + 10⁻⁵)` over its lanes, and the lower bound the same with
+    /// `κ·s` and `1 − 10⁻⁴`; patches of 9 to 50 rows (whole groups of four and not), several blocks.
+    #[test]
+    fn the_kernel_sums_as_the_reference() {
+        if !Kernel::Avx2.is_supported() {
+            assert!(
+                std::env::var("CODEDCAM_TEST_KERNELS").map_or(true, |v| !v.contains("avx2")),
+                "CODEDCAM_TEST_KERNELS asks for AVX2, which this processor lacks"
+            );
+            println!("no AVX2 + FMA on this machine: the 8-bit filter is not used here");
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for (round, n) in [9usize, 25, 49, 50, 13]
+            .into_iter()
+            .cycle()
+            .take(40)
+            .enumerate()
+        {
+            let (rows, nb) = (60, 3);
+            let s = setup(
+                &mut rng,
+                n,
+                rows,
+                nb,
+                |rng, _| rng.random_range(0.1..3.0),
+                |rng, _| rng.random_range(-5.0..5.0),
+            );
+            let q8 = Q8Table::new(&s.table, rows, nb).unwrap();
+            let (rq, offs8, mut meta) = quantise(&s, &q8);
+            meta.abs = 0.0;
+            meta.rel = 0.0;
+            let bstride = rows * BK;
+            let sinvn: Vec<f32> = (0..nb * BK)
+                .map(|_| rng.random_range(0.5f32..2.0))
+                .collect();
+            let kappa = if round % 2 == 0 { 1.0 } else { 0.75 };
+            let kap = vec![kappa; nb * QUARTERS];
+            let pass = Pass {
+                g: 1,
+                blocks: &s.table,
+                bstride,
+                nb,
+                n,
+                cap: 1,
+                offs: &s.offs,
+                r: &s.r,
+                sel: &[0],
+                nsel: &[0],
+                active: &[0],
+            };
+            let mut bup = vec![0f32; nb * QUARTERS];
+            let mut lb = [0f32];
+            // SAFETY: AVX2 and FMA were detected above; every offset lies inside its block.
+            unsafe {
+                pass.bounds_i8_avx2(
+                    &q8.bytes,
+                    &rq,
+                    &offs8,
+                    &[meta],
+                    &sinvn,
+                    &kap,
+                    &mut bup,
+                    &mut lb,
+                )
+            };
+            let mut lo_max = 0f32;
+            for b in 0..nb {
+                let c = reference(&q8, bstride, b, n, &rq, &s.offs, meta.delta);
+                for qt in 0..QUARTERS {
+                    let lanes = qt * 16..qt * 16 + 16;
+                    let up = lanes
+                        .clone()
+                        .map(|l| c[l].abs() * sinvn[b * BK + l])
+                        .fold(0f32, f32::max);
+                    assert_eq!(
+                        bup[b * QUARTERS + qt],
+                        up * up * (1.0 + 1e-5),
+                        "n {n}, block {b}, quarter {qt}"
+                    );
+                    for l in lanes {
+                        lo_max = lo_max.max(c[l].abs() * (sinvn[b * BK + l] * kappa));
+                    }
+                }
+            }
+            assert_eq!(lb[0], lo_max * lo_max * (1.0 - 1e-4), "n {n}");
+        }
+    }
+
+    /// The margins hold: for every atom, the f32 correlation the exact kernel computes lies within
+    /// `abs + rel·√q` of `c̃`, over rows whose scales span twelve decades within one patch, zero rows,
+    /// residuals spanning decades with exact zeros and values on the rounding midpoints, and patch sizes
+    /// that do not fill whole groups. On ordinary rows (scales alike, Gaussian-like residuals) the margin stays
+    /// below 5 % of `‖r‖·√q`, so the filter keeps its power.
+    #[test]
+    fn the_margins_bound_the_f32_correlations() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let mut worst = 0f64;
+        for round in 0..300 {
+            let n = [9usize, 25, 49, 50, 13][round % 5];
+            let wild = round % 3 != 0;
+            let s = setup(
+                &mut rng,
+                n,
+                40,
+                2,
+                |rng, i| {
+                    if wild {
+                        if i % 11 == 0 {
+                            0.0
+                        } else {
+                            10f32.powf(rng.random_range(-6.0..6.0))
+                        }
+                    } else {
+                        rng.random_range(0.8..1.2)
+                    }
+                },
+                |rng, j| {
+                    if wild {
+                        match j % 5 {
+                            0 => 0.0,
+                            1 => 10f32.powf(rng.random_range(-8.0..3.0)),
+                            _ => {
+                                rng.random_range(-1.0..1.0)
+                                    * 10f32.powf(rng.random_range(-2.0..2.0))
+                            }
+                        }
+                    } else {
+                        rng.random_range(-1.0f32..1.0)
+                    }
+                },
+            );
+            let q8 = Q8Table::new(&s.table, s.rows, s.nb).unwrap();
+            let (rq, _, meta) = quantise(&s, &q8);
+            let rn =
+                s.r.iter()
+                    .map(|&v| (v as f64) * (v as f64))
+                    .sum::<f64>()
+                    .sqrt();
+            let bstride = s.rows * BK;
+            for b in 0..s.nb {
+                let slice = &s.table[b * bstride..(b + 1) * bstride];
+                let (c32, _) = block_correlations::<true, false, BK>(slice, &s.offs, &s.r);
+                let ct = reference(&q8, bstride, b, n, &rq, &s.offs, meta.delta);
+                for k in 0..BK {
+                    let q: f64 = s
+                        .offs
+                        .iter()
+                        .map(|&o| (slice[o as usize + k] as f64).powi(2))
+                        .sum();
+                    let margin = meta.abs as f64 + meta.rel as f64 * q.sqrt();
+                    let err = (c32[k] as f64 - ct[k] as f64).abs();
+                    assert!(
+                        err <= margin,
+                        "round {round}, block {b}, atom {k}: |c − c̃| = {err:e} > {margin:e}"
+                    );
+                    if !wild && q > 0.0 {
+                        worst = worst.max(margin / (rn * q.sqrt()));
+                    }
+                }
+            }
+        }
+        assert!(
+            worst > 0.0 && worst < 0.05,
+            "largest ordinary margin {worst} of ‖r‖·√q"
+        );
+        // The table's worst case: atom 5 of every row sits just short of a rounding midpoint, on the side
+        // of its residual value's sign, so that every rounding error adds up: the error comes within 3 % of
+        // the margin (which a margin with less than the full ½Σ|r_j|σ_j would miss). Every row has the same
+        // scale, fixed by its largest value in lane 0.
+        let mut closest = 0f64;
+        for round in 0..20 {
+            let n = [25usize, 49][round % 2];
+            // Residual values m/63 (one of them ±1) quantise without error (so the residual's part of the
+            // margin is negligible here).
+            let mut s = setup(
+                &mut rng,
+                n,
+                50,
+                1,
+                |_, _| 1.0,
+                |rng, j| {
+                    let m = if j == 0 {
+                        63
+                    } else {
+                        rng.random_range(-63i32..=63)
+                    };
+                    m as f32 / 63.0
+                },
+            );
+            // Distinct rows, each with its largest value in lane 0, fixing its scale.
+            s.offs = (0..n as u32).map(|j| j * BK as u32).collect();
+            for row in 0..s.rows {
+                s.table[row * BK] = 2.0;
+            }
+            let sigma = Q8Table::new(&s.table, s.rows, 1).unwrap().scale;
+            for (j, &o) in s.offs.iter().enumerate() {
+                let sg = sigma[o as usize / BK] as f64;
+                let m = rng.random_range(-100i32..100) as f64;
+                s.table[o as usize + 5] = (sg * (m + 0.4999 * s.r[j].signum() as f64)) as f32;
+            }
+            let q8 = Q8Table::new(&s.table, s.rows, 1).unwrap();
+            assert_eq!(q8.scale, sigma);
+            let (rq, _, meta) = quantise(&s, &q8);
+            let (c32, _) = block_correlations::<true, false, BK>(&s.table, &s.offs, &s.r);
+            let ct = reference(&q8, s.rows * BK, 0, n, &rq, &s.offs, meta.delta);
+            let q: f64 = s
+                .offs
+                .iter()
+                .map(|&o| (s.table[o as usize + 5] as f64).powi(2))
+                .sum();
+            let margin = meta.abs as f64 + meta.rel as f64 * q.sqrt();
+            let err = (c32[5] as f64 - ct[5] as f64).abs();
+            assert!(err <= margin, "aligned round {round}: {err:e} > {margin:e}");
+            closest = closest.max(err / margin);
+        }
+        assert!(
+            closest > 0.97,
+            "the aligned errors reach only {closest} of the margin"
+        );
+    }
+
+    /// Residuals the margins cannot be argued for (values near f32's range) refuse the 8-bit sweep, which
+    /// then keeps the bfloat16 filter; ordinary ones are accepted, their values within ±63.
+    #[test]
+    fn residuals_out_of_range_keep_the_bfloat16_filter() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let s = setup(
+            &mut rng,
+            25,
+            30,
+            1,
+            |_, _| 1.0,
+            |rng, _| rng.random_range(-1.0..1.0),
+        );
+        let q8 = Q8Table::new(&s.table, s.rows, s.nb).unwrap();
+        let (rq, offs8, _) = quantise(&s, &q8);
+        assert!(rq
+            .iter()
+            .flat_map(|w| w.to_le_bytes())
+            .all(|b| (b as i8).abs() <= 63));
+        assert_eq!(&offs8[..25], &s.offs[..]);
+        assert!(offs8[25..].iter().all(|&o| o == s.offs[24]));
+        for bad in [1e30f32, 1e-44] {
+            let r = vec![bad; 25];
+            let (mut rq, mut offs8, mut meta) = (vec![0; 7], vec![0; 28], [Q8Patch::default()]);
+            let ok = quantise_residuals(
+                &[0],
+                25,
+                &r,
+                &s.offs,
+                &q8.scale,
+                &[bad * 5.0],
+                &mut rq,
+                &mut offs8,
+                &mut meta,
+            );
+            assert!(!ok, "residual {bad} accepted");
+        }
+    }
+}
