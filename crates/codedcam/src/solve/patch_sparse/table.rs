@@ -189,9 +189,13 @@ impl<'a> Problem<'a> {
 
 /// The table (rows of `n` values per patch) in half precision for the filter of `isa`
 /// ([`super::kernels::to_half`]), or empty when no half-precision sweep is used (the portable kernel,
-/// `CODEDCAM_NO_HALF` set, or a value too large).
+/// `CODEDCAM_NO_HALF` set, a value too large, or with AVX2 patches of more than 1000 pixels).
 fn to_half(table: &[f32], n: usize, isa: Isa) -> LineBuf<u16> {
-    if isa == Isa::Scalar || std::env::var_os("CODEDCAM_NO_HALF").is_some() {
+    // The AVX2 filter's margins are argued for rows of at most 1000 values (patches up to 31 x 31).
+    if isa == Isa::Scalar
+        || std::env::var_os("CODEDCAM_NO_HALF").is_some()
+        || (isa == Isa::Avx2 && n > 1000)
+    {
         return LineBuf::default();
     }
     // Every value must have a finite half-precision image, or the bounds are void; with AVX2 (bfloat16) the

@@ -425,3 +425,29 @@ fn assert_filters_exact(c: &Case) {
     }
 }
 
+/// Patches of more than 1000 pixels (32 x 32), beyond the rows the AVX2 filter's margins are argued for,
+/// take the exact sweeps (no half-precision or 8-bit table) instead of stopping on the filter's check, and
+/// every kernel gives the exact result.
+#[test]
+fn patches_beyond_the_filters_reach_are_solved_exactly() {
+    let c = case(4, 34, 35, 32, 70, 2, 8);
+    let (scalar, _) = solve(&c, Kernel::Portable, Filter::Exact);
+    for kernel in kernels_under_test() {
+        let (exact, _) = solve(&c, kernel, Filter::Exact);
+        let (filtered, used) = solve(&c, kernel, Filter::Int8);
+        if kernel == Kernel::Avx2 {
+            assert_eq!(
+                used,
+                Used::None,
+                "the AVX2 filter ran on 1024-pixel patches"
+            );
+        }
+        assert_eq!(exact, filtered, "{kernel}");
+        let diff = exact
+            .iter()
+            .zip(scalar.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(diff < 1e-3, "{kernel} vs portable: {diff}");
+    }
+}
