@@ -337,15 +337,19 @@ pub(crate) unsafe fn store_bounds(
     bup: &mut [f32],
     lb: &mut f32,
 ) {
-    // SAFETY: the caller guarantees AVX.
+    assert!(bup.len() >= QUARTERS);
+    // SAFETY: the caller guarantees AVX; bup holds QUARTERS values (asserted).
     unsafe {
-        let mut lov = _mm256_setzero_ps();
-        for (qt, (&u, &l)) in upq.iter().zip(loq).enumerate() {
-            let up = hmax(u);
-            bup[qt] = up * up * (1.0 + 1e-5);
-            lov = _mm256_max_ps(lov, l);
-        }
-        let lo = hmax(lov);
+        // The four quarters' maxima at once: each vector's halves, then a 4 x 4 transpose.
+        let half = |v: __m256| _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let (m0, m1, m2, m3) = (half(upq[0]), half(upq[1]), half(upq[2]), half(upq[3]));
+        let a = _mm_max_ps(_mm_unpacklo_ps(m0, m1), _mm_unpackhi_ps(m0, m1));
+        let b = _mm_max_ps(_mm_unpacklo_ps(m2, m3), _mm_unpackhi_ps(m2, m3));
+        let up = _mm_max_ps(_mm_movelh_ps(a, b), _mm_movehl_ps(b, a));
+        let sq = _mm_mul_ps(_mm_mul_ps(up, up), _mm_set1_ps(1.0 + 1e-5));
+        _mm_storeu_ps(bup.as_mut_ptr(), sq);
+        let lov = _mm256_max_ps(_mm256_max_ps(loq[0], loq[1]), _mm256_max_ps(loq[2], loq[3]));
+        let lo = hmax(_mm256_max_ps(lov, _mm256_setzero_ps()));
         *lb = lb.max(lo * lo * (1.0 - 1e-4));
     }
 }

@@ -298,8 +298,8 @@ impl Pass<'_> {
                     _mm256_loadu_si256(qp.add(o as usize + 32 * h) as *const __m256i)
                 };
                 let words = &rq[ai * groups..(ai + 1) * groups];
-                let z = _mm256_setzero_si256();
-                let mut acc = [z; 8];
+                // Each lane starts at −128·Σr̂ (the table's offset), so that it ends at X = Σ r̂_j q_j.
+                let mut acc = [_mm256_set1_epi32(-meta[ai].corr); 8];
                 for ((&word, o), on) in words
                     .iter()
                     .zip(offs.chunks_exact(GROUP))
@@ -337,7 +337,6 @@ impl Pass<'_> {
                     }
                 }
                 let m = meta[ai];
-                let corr = _mm256_set1_epi32(m.corr);
                 let delta = _mm256_set1_ps(m.delta);
                 let marg_abs = _mm256_set1_ps(m.abs);
                 let marg_rel = _mm256_set1_ps(m.rel);
@@ -348,7 +347,7 @@ impl Pass<'_> {
                 let mut loq = [zf; QUARTERS];
                 for (v, &a) in acc.iter().enumerate() {
                     let kv = _mm256_set1_ps(kap[kbase + v / 2]);
-                    let c = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(a, corr)), delta);
+                    let c = _mm256_mul_ps(_mm256_cvtepi32_ps(a), delta);
                     // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
                     let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
                     let aabs = _mm256_and_ps(c, magnitude);
