@@ -661,8 +661,9 @@ pub(crate) struct Scratch {
     /// Per active patch, its 64 half-precision partial correlations with the block in use (the AVX512-FP16
     /// sweep).
     acc16: Vec<Acc16>,
-    /// Per (block, active patch), `[block][active]`: an upper bound on the block's best score
-    /// (half-precision sweeps).
+    /// Per (block, active patch) and part of the block, `[block][active][part]` (one part for the AVX-512
+    /// filters, four quarters for the AVX2 one): an upper bound on the part's best score (half-precision
+    /// sweeps).
     bup: Vec<f32>,
     /// Per active patch: a lower bound on the best score of the sweep.
     lb: Vec<f32>,

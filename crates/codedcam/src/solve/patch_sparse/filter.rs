@@ -1,8 +1,10 @@
-//! The half-precision filter of the later sweeps (with AVX2, of every sweep, the first bounding the column
-//! norms too): phase 1 bounds, from a half-precision copy of the table, every block's best score from above
-//! and the sweep's best score from below, with rigorous error bounds; phase 2 recomputes exactly in f32 only
-//! the blocks that may hold the best atom, best bound first, and skips those that can no longer beat the
-//! best found, so the selected atoms, and the result, are bitwise those of the f32 kernel.
+//! The half-precision filter of the later sweeps (with AVX2, of every sweep: the first from the bfloat16
+//! table, bounding the column norms too, the later ones from an 8-bit table, [`super::kernels::int8`]):
+//! phase 1 bounds, from the reduced copy of the table, the best score of every block (with AVX2, of every
+//! quarter of a block) from above and the sweep's best score from below, with rigorous error bounds; phase 2
+//! recomputes exactly in f32 only the blocks (quarters) that may hold the best atom, the largest bound
+//! first, and skips those that can no longer beat the best found, so the selected atoms, and the result,
+//! are bitwise those of the f32 kernel.
 
 #[cfg(doc)]
 use super::kernels::update_best;
@@ -36,7 +38,8 @@ pub(crate) struct HalfInputs<'a> {
 
 /// The column norms phase 2 scores with: `invn` (`1/q`), and for the AVX2 filter, whose first sweep only
 /// bounds the norms, the bounds `sinvn` (`s ≥ 1/√q`, `[block][patch][lane]`) and `kap` (`κ·s ≤ 1/√q`,
-/// `[block][patch]`) that it completes: where `kap` is 1, `invn` is exact and `sinvn` is `√invn`.
+/// `[block][patch][quarter]`) that it completes: where `kap` is 1, that quarter's `invn` is exact and its
+/// `sinvn` is `√invn`.
 pub(crate) struct Norms<'a> {
     pub(crate) invn: &'a mut [f32],
     /// `(sinvn, kap)` (the AVX2 filter), or `None` when `invn` is exact everywhere.
@@ -208,8 +211,8 @@ impl Pass<'_> {
         self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
     }
 
-    /// The bounds of the active patches, `bup` `[block][active]` and `lb` (zeroed), after checking that every
-    /// row the half-precision sweep reads lies inside its block.
+    /// The bounds of the active patches, `bup` `[block][active][part]` (`parts` per block) and `lb` (zeroed),
+    /// after checking that every row the filter reads lies inside its block.
     fn sweep_buffers<'b>(
         &self,
         filter_len: usize,

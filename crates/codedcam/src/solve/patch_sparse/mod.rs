@@ -22,9 +22,13 @@
 //! AVX2, IEEE half for AVX-512), and the later sweeps read that copy (half the bytes) as a filter, in two phases:
 //! first every block's approximate scores, with a rigorous error bound, give per block an upper bound on
 //! its best score and per patch a lower bound on the sweep's best score; then only the blocks whose upper
-//! bound reaches that lower bound (one or two in 157 per sweep) are recomputed exactly in f32, in block
-//! order, so the selected atoms, and the result, are bitwise those of the f32 kernel (set
-//! `CODEDCAM_NO_HALF` to compare). Where the processor has AVX512-FP16 (Sapphire Rapids and later) the
+//! bound reaches that lower bound (one or two in 157 per sweep) are recomputed exactly in f32, the largest
+//! bound first, so the selected atoms, and the result, are bitwise those of the f32 kernel (set
+//! `CODEDCAM_NO_HALF` to compare). With AVX2 the first sweep reads the bfloat16 table (bounding the column
+//! norms as well), the later ones an 8-bit copy (a quarter of the f32 bytes: one scale per row, exact
+//! integer sums, a margin from the actual rounding errors; `CODEDCAM_NO_INT8` keeps the bfloat16 one), and
+//! the bounds are per quarter of a block, so phase 2 recomputes only the quarters (16 atoms, one cache line
+//! of each f32 row) that may hold the best atom. Where the processor has AVX512-FP16 (Sapphire Rapids and later) the
 //! approximate scores are multiply-adds in half precision too (`vfmadd231ph`, 32 lanes, a wider but still
 //! rigorous bound; `CODEDCAM_NO_FP16` turns it off), blocked for the L1 cache: the rows of a group of about
 //! seven patch positions (all patterns, ~30 KiB) serve every patch of the band before the next group, the
@@ -37,7 +41,7 @@
 //! The code is split by concern: this file holds the API; `driver` the lock-step OMP (bands, the least-squares
 //! updates, the overlap sums); `table` the pattern table and its buffers; `filter` the two phases of the
 //! half-precision sweeps and their bounds; `kernels/` the sweeps themselves (`portable`, `avx2`, `avx512`,
-//! `fp16`).
+//! `fp16`, and `int8`, the AVX2 filter's 8-bit table and kernel).
 //!
 //! Measured figures (the `codedcam bench reconstruct` case, 450×300, T = 36, K = 10 000, M = 7, stride 1,
 //! sparsity 10: 130 536 patches, 1.28 TFLOP of correlations) are in the README.

@@ -142,7 +142,7 @@ impl Pass<'_> {
     /// and of the exact `c` (any order, `n` terms) by `2nε·‖r‖·√q` more; the margins used,
     /// `‖r‖·(√q·2⁻⁷ + 2⁻¹⁸)`, are twice that for `n ≤ 1000` and cover the subnormal range. The rest is the
     /// AVX-512 f16 filter's argument ([`Pass::run_avx512_half`]), with `s = sinvn` any upper bound on `1/√q`
-    /// and `κ·s` (`κ = kap[block][patch]`) a lower bound: `√score ≤ |c̃|·s + ‖r‖·rel + ‖r‖·abs·s` and
+    /// and `κ·s` (`κ = kap[block][patch][quarter]`) a lower bound: `√score ≤ |c̃|·s + ‖r‖·rel + ‖r‖·abs·s` and
     /// `√score ≥ |c̃|·κ·s − ‖r‖·rel − ‖r‖·abs·s`. Blocks whose norms are exact have `s = √(1/q)` and `κ = 1`.
     ///
     /// With `FIRST` (the first sweep, no norm known yet) each lane also sums `q̃ = Σ ã_j²` from the same
