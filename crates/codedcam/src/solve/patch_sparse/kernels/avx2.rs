@@ -5,7 +5,7 @@
 //! that filter's time on AMD Zen 3; bfloat16 trades 3 bits of precision, covered by a wider margin, for
 //! cheaper widening.)
 
-use super::{block_correlations, prefetch, update_best, Pass, Roots};
+use super::{block_correlations, prefetch, prefetch_norms, update_best, NextBlock, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
 use crate::solve::patch_sparse::filter::QUARTERS;
 use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
@@ -166,8 +166,6 @@ impl Pass<'_> {
         const { assert!(BK == 64) };
         let n = self.n;
         let nact = self.active.len().max(1);
-        let lines = (self.bstride / 2).div_ceil(16);
-        let per_patch = lines.div_ceil(nact);
         assert!(
             sinvn.len() >= self.nb * self.g * BK
                 && kap.len() >= self.nb * self.g * QUARTERS
@@ -177,32 +175,14 @@ impl Pass<'_> {
         // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see above).
         assert!(n <= 1000);
         let (rel, abs) = (1.0f32 / 128.0, 1.0f32 / 262144.0);
-        let magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
         for b in 0..self.nb {
-            let hslice = &half[b * self.bstride..(b + 1) * self.bstride];
-            let next = if b + 1 < self.nb {
-                &half[(b + 1) * self.bstride..(b + 2) * self.bstride]
-            } else {
-                &half[0..0]
-            };
-            let mut cursor = 0usize;
+            let (hslice, mut stream) = NextBlock::new(half, b, self.nb, self.bstride, nact);
             for (ai, &p) in self.active.iter().enumerate() {
                 let p = p as usize;
-                if !FIRST && let Some(&q) = self.active.get(ai + 2) {
-                    let base = (b * self.g + q as usize) * BK;
-                    for l in (0..BK).step_by(16) {
-                        prefetch(&sinvn[base + l]);
-                    }
+                if !FIRST {
+                    prefetch_norms(sinvn, b, self.g, self.active, ai);
                 }
-                for _ in 0..per_patch {
-                    if cursor < next.len() {
-                        // SAFETY: cursor < next.len(); prefetching never faults.
-                        unsafe {
-                            _mm_prefetch(next.as_ptr().add(cursor) as *const i8, _MM_HINT_T1);
-                        }
-                        cursor += 32;
-                    }
-                }
+                stream.step();
                 let offs = &self.offs[p * n..(p + 1) * n];
                 let r = &self.r[p * n..(p + 1) * n];
                 let hp = hslice.as_ptr();
@@ -236,10 +216,9 @@ impl Pass<'_> {
                 // √inv ≥ 1/√q and κ·√inv ≤ 1/√q (bounded ones), into the largest bounds of the vector's
                 // quarter of the block (vector v of 8 lanes lies in quarter v / 2).
                 let mut bound = |v: usize, a: __m256, sinv: __m256, kv: __m256| {
-                    let aabs = _mm256_and_ps(a, magnitude);
-                    let marg = _mm256_fmadd_ps(marg_abs, sinv, marg_rel);
-                    upq[v / 2] = _mm256_max_ps(upq[v / 2], _mm256_fmadd_ps(aabs, sinv, marg));
-                    let lo = _mm256_fmsub_ps(aabs, _mm256_mul_ps(sinv, kv), marg);
+                    // SAFETY: AVX2 and FMA are enabled on this function.
+                    let (up, lo) = unsafe { lane_bounds(a, sinv, kv, marg_abs, marg_rel) };
+                    upq[v / 2] = _mm256_max_ps(upq[v / 2], up);
                     loq[v / 2] = _mm256_max_ps(loq[v / 2], lo);
                 };
                 let kbase = (b * self.g + p) * QUARTERS;
@@ -321,6 +300,30 @@ impl Pass<'_> {
                 };
             }
         }
+    }
+}
+
+/// The AVX2 filters' bounds on `√score` of eight lanes from their approximate correlations `c̃` (`a`):
+/// `(|c̃| + Δ)·s` above and `|c̃|·κ·s − Δ` below, with `Δ = abs·s + rel` the correlation's margin over `√q`
+/// (`s ≥ 1/√q`, `κ·s ≤ 1/√q`).
+///
+/// # Safety
+/// AVX2 and FMA must be available.
+#[inline(always)]
+pub(crate) unsafe fn lane_bounds(
+    a: __m256,
+    sinv: __m256,
+    kv: __m256,
+    marg_abs: __m256,
+    marg_rel: __m256,
+) -> (__m256, __m256) {
+    // SAFETY: the caller guarantees AVX2 and FMA.
+    unsafe {
+        let aabs = _mm256_and_ps(a, _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff)));
+        let marg = _mm256_fmadd_ps(marg_abs, sinv, marg_rel);
+        let up = _mm256_fmadd_ps(aabs, sinv, marg);
+        let lo = _mm256_fmsub_ps(aabs, _mm256_mul_ps(sinv, kv), marg);
+        (up, lo)
     }
 }
 

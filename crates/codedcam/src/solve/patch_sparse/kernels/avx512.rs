@@ -2,7 +2,7 @@
 //! filter of later sweeps (the half-precision table through f32 multiply-adds, 16 lanes), and the
 //! conversions and square roots they need.
 
-use super::{block_correlations, prefetch, update_best, Pass, Roots};
+use super::{block_correlations, prefetch, prefetch_norms, update_best, NextBlock, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
 use crate::solve::patch_sparse::filter::HalfInputs;
 use crate::solve::patch_sparse::BK;
@@ -95,36 +95,15 @@ impl Pass<'_> {
         } = *h;
         let n = self.n;
         let nact = self.active.len().max(1);
-        let lines = (self.bstride / 2).div_ceil(16);
-        let per_patch = lines.div_ceil(nact);
         assert!(sinvn.len() >= self.nb * self.g * BK);
         // Margins of the bound, relative to ‖r‖·√q and to ‖r‖ (see the doc comment of run_avx512_half).
         let (rel, abs) = (1.0f32 / 512.0, 1.0f32 / 262144.0);
         for b in 0..self.nb {
-            let hslice = &half[b * self.bstride..(b + 1) * self.bstride];
-            let next = if b + 1 < self.nb {
-                &half[(b + 1) * self.bstride..(b + 2) * self.bstride]
-            } else {
-                &half[0..0]
-            };
-            let mut cursor = 0usize;
+            let (hslice, mut stream) = NextBlock::new(half, b, self.nb, self.bstride, nact);
             for (ai, &p) in self.active.iter().enumerate() {
                 let p = p as usize;
-                if let Some(&q) = self.active.get(ai + 2) {
-                    let base = (b * self.g + q as usize) * BK;
-                    for l in (0..BK).step_by(16) {
-                        prefetch(&sinvn[base + l]);
-                    }
-                }
-                for _ in 0..per_patch {
-                    if cursor < next.len() {
-                        // SAFETY: cursor < next.len(); prefetching never faults.
-                        unsafe {
-                            _mm_prefetch(next.as_ptr().add(cursor) as *const i8, _MM_HINT_T1);
-                        }
-                        cursor += 32;
-                    }
-                }
+                prefetch_norms(sinvn, b, self.g, self.active, ai);
+                stream.step();
                 let offs = &self.offs[p * n..(p + 1) * n];
                 let r = &self.r[p * n..(p + 1) * n];
                 let hp = hslice.as_ptr();

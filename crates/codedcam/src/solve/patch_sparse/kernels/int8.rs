@@ -5,8 +5,8 @@
 //! The integer sums carry no rounding at all; the two quantisations give a rigorous margin per patch
 //! ([`quantise_residuals`]), and phase 2 recomputes the candidate blocks exactly, as for every filter.
 
-use super::avx2::store_bounds;
-use super::Pass;
+use super::avx2::{lane_bounds, store_bounds};
+use super::{prefetch_norms, NextBlock, Pass};
 use crate::solve::patch_sparse::filter::QUARTERS;
 use crate::solve::patch_sparse::table::LineBuf;
 use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
@@ -245,8 +245,6 @@ impl Pass<'_> {
         let n = self.n;
         let groups = n.div_ceil(GROUP);
         let nact = self.active.len().max(1);
-        let lines = self.bstride.div_ceil(64);
-        let per_patch = lines.div_ceil(nact);
         assert!(
             q8.len() >= self.nb * self.bstride
                 && sinvn.len() >= self.nb * self.g * BK
@@ -258,33 +256,13 @@ impl Pass<'_> {
                 && n > 0
                 && n <= 1000
         );
-        let magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
         let ones = _mm256_set1_epi16(1);
         for b in 0..self.nb {
-            let qslice = &q8[b * self.bstride..(b + 1) * self.bstride];
-            let next = if b + 1 < self.nb {
-                &q8[(b + 1) * self.bstride..(b + 2) * self.bstride]
-            } else {
-                &q8[0..0]
-            };
-            let mut cursor = 0usize;
+            let (qslice, mut stream) = NextBlock::new(q8, b, self.nb, self.bstride, nact);
             for (ai, &p) in self.active.iter().enumerate() {
                 let p = p as usize;
-                if let Some(&q) = self.active.get(ai + 2) {
-                    let base = (b * self.g + q as usize) * BK;
-                    for l in (0..BK).step_by(16) {
-                        super::prefetch(&sinvn[base + l]);
-                    }
-                }
-                for _ in 0..per_patch {
-                    if cursor < next.len() {
-                        // SAFETY: cursor < next.len(); prefetching never faults.
-                        unsafe {
-                            _mm_prefetch(next.as_ptr().add(cursor) as *const i8, _MM_HINT_T1);
-                        }
-                        cursor += 64;
-                    }
-                }
+                prefetch_norms(sinvn, b, self.g, self.active, ai);
+                stream.step();
                 let span = groups * GROUP;
                 let offs = &offs8[ai * span..(ai + 1) * span];
                 let next_offs = if ai + 1 < self.active.len() {
@@ -350,10 +328,9 @@ impl Pass<'_> {
                     let c = _mm256_mul_ps(_mm256_cvtepi32_ps(a), delta);
                     // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
                     let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
-                    let aabs = _mm256_and_ps(c, magnitude);
-                    let marg = _mm256_fmadd_ps(marg_abs, sinv, marg_rel);
-                    upq[v / 2] = _mm256_max_ps(upq[v / 2], _mm256_fmadd_ps(aabs, sinv, marg));
-                    let lo = _mm256_fmsub_ps(aabs, _mm256_mul_ps(sinv, kv), marg);
+                    // SAFETY: AVX2 and FMA are enabled on this function.
+                    let (up, lo) = unsafe { lane_bounds(c, sinv, kv, marg_abs, marg_rel) };
+                    upq[v / 2] = _mm256_max_ps(upq[v / 2], up);
                     loq[v / 2] = _mm256_max_ps(loq[v / 2], lo);
                 }
                 // SAFETY: AVX is enabled on this function.

@@ -307,6 +307,74 @@ pub(crate) fn sqrt_max_half(src: &[f32], dst: &mut [u16]) -> f32 {
     unreachable!("the half-precision square roots are only used with AVX-512")
 }
 
+/// Block `b` of a filter's table (`nb` blocks of `bstride` values), and the stream that brings the next
+/// block towards L2 while this one serves the `nact` patches of the band: each [`NextBlock::step`] (one per
+/// patch) prefetches its share of the next block's cache lines (`line` values each).
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct NextBlock<'t, T> {
+    next: &'t [T],
+    cursor: usize,
+    per_patch: usize,
+    line: usize,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<'t, T> NextBlock<'t, T> {
+    /// Block `b` of `table` and the stream over block `b + 1` (none after the last).
+    pub(crate) fn new(
+        table: &'t [T],
+        b: usize,
+        nb: usize,
+        bstride: usize,
+        nact: usize,
+    ) -> (&'t [T], Self) {
+        let line = 64 / std::mem::size_of::<T>().max(1);
+        let next = if b + 1 < nb {
+            &table[(b + 1) * bstride..(b + 2) * bstride]
+        } else {
+            &table[0..0]
+        };
+        let per_patch = bstride.div_ceil(line).div_ceil(nact.max(1));
+        let stream = NextBlock {
+            next,
+            cursor: 0,
+            per_patch,
+            line,
+        };
+        (&table[b * bstride..(b + 1) * bstride], stream)
+    }
+
+    /// Prefetches one patch's share of the next block.
+    #[inline(always)]
+    pub(crate) fn step(&mut self) {
+        for _ in 0..self.per_patch {
+            if self.cursor < self.next.len() {
+                // SAFETY: cursor < next.len(); prefetching never faults, and SSE is part of the x86_64
+                // baseline.
+                unsafe {
+                    core::arch::x86_64::_mm_prefetch(
+                        self.next.as_ptr().add(self.cursor) as *const i8,
+                        core::arch::x86_64::_MM_HINT_T1,
+                    );
+                }
+                self.cursor += self.line;
+            }
+        }
+    }
+}
+
+/// Prefetches the column-norm bounds `sinvn[block][patch]` of block `b` for the active patch two after
+/// `ai` (`g` patches per block of norms), which the filters read once per (block, patch).
+#[inline(always)]
+pub(crate) fn prefetch_norms(sinvn: &[f32], b: usize, g: usize, active: &[u32], ai: usize) {
+    if let Some(&q) = active.get(ai + 2) {
+        let base = (b * g + q as usize) * BK;
+        for l in (0..BK).step_by(16) {
+            prefetch(&sinvn[base + l]);
+        }
+    }
+}
+
 /// Hints the processor to load the cache line of `v` into the L2 cache.
 #[inline(always)]
 pub(crate) fn prefetch(v: &f32) {
