@@ -359,7 +359,10 @@ impl<'a> Problem<'a> {
             #[cfg(target_arch = "x86_64")]
             let half_sweep = !first && !half.is_empty();
             #[cfg(not(target_arch = "x86_64"))]
-            let half_sweep = false;
+            let half_sweep = {
+                let _ = fp16;
+                false
+            };
             // The AVX2 filter also runs the first sweep, bounding the column norms from its table.
             if !half.is_empty() && self.isa == Isa::Avx2 {
                 // ‖r‖ of each active patch, once per sweep rather than once per block.
@@ -519,7 +522,6 @@ impl<'a> Problem<'a> {
         for p in 0..g {
             stats.atoms += s.nsel[p] as u64;
         }
-
         stats
     }
 

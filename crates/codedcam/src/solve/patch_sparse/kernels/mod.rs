@@ -365,6 +365,7 @@ impl<'t, T> NextBlock<'t, T> {
 
 /// Prefetches the column-norm bounds `sinvn[block][patch]` of block `b` for the active patch two after
 /// `ai` (`g` patches per block of norms), which the filters read once per (block, patch).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub(crate) fn prefetch_norms(sinvn: &[f32], b: usize, g: usize, active: &[u32], ai: usize) {
     if let Some(&q) = active.get(ai + 2) {
