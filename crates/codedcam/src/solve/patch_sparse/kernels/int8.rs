@@ -514,11 +514,8 @@ mod tests {
     /// `κ·s` and `1 − 10⁻⁴`; patches of 9 to 50 rows (whole groups of four and not), several blocks.
     #[test]
     fn the_kernel_sums_as_the_reference() {
-        if !Kernel::Avx2.is_supported() {
-            assert!(
-                std::env::var("CODEDCAM_TEST_KERNELS").map_or(true, |v| !v.contains("avx2")),
-                "CODEDCAM_TEST_KERNELS asks for AVX2, which this processor lacks"
-            );
+        // (Fails where CODEDCAM_TEST_KERNELS asks for a kernel this processor lacks.)
+        if !crate::solve::patch_sparse::tests::kernels_under_test().contains(&Kernel::Avx2) {
             println!("no AVX2 + FMA on this machine: the 8-bit filter is not used here");
             return;
         }
