@@ -236,7 +236,7 @@ impl Pass<'_> {
     }
 
     /// Phase 2 of a half-precision sweep: the exact f32 scores of the blocks that may hold an atom at least as
-    /// good as the best lower bound, each patch's in decreasing order of their bounds, skipping those whose
+    /// good as the best lower bound, each patch's largest bound first, then in block order, skipping those whose
     /// bound falls below the best score found meanwhile ([`update_best`] breaks ties by the lowest atom index
     /// whatever the order, as the f32 kernel's scan in block order does); with `norms.lazy`, the exact norms
     /// of the lanes still bounded are computed on the way.
@@ -263,8 +263,8 @@ impl Pass<'_> {
         let (na, nb) = (self.active.len(), self.nb);
         let parts = |b: usize, ai: usize| &bup[(b * na + ai) * Q..(b * na + ai + 1) * Q];
         let bound = |b: usize, ai: usize| parts(b, ai).iter().fold(0f32, |m, &u| m.max(u));
-        // The candidates (block, active patch), patch by patch, each patch's in decreasing order of their
-        // bounds: the block that holds the best atom usually comes first, and a block whose bound is below
+        // The candidates (block, active patch), patch by patch, each patch's largest bound first, then in
+        // block order: the block that holds the best atom usually comes first, and a block whose bound is below
         // the best score found so far is skipped below. ([`update_best`] keeps the best score and,
         // among equal ones, the lowest atom, whatever the order of the blocks.) The rows of the one after
         // the current are prefetched (they lie in tables far larger than the caches).

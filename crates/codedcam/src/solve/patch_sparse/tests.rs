@@ -300,8 +300,8 @@ fn half_precision_filters_are_exact_at_the_norm_threshold() {
 }
 
 /// [`update_best`](super::kernels::update_best) keeps the best score and, among equal ones, the lowest atom
-/// not yet selected, whatever the order in which the blocks come (the filters' phase 2 takes them in
-/// decreasing order of their bounds): every order of six blocks with ties planted within and across blocks
+/// not yet selected, whatever the order in which the blocks come (the filters' phase 2 takes the largest
+/// bound first): every order of six blocks with ties planted within and across blocks
 /// gives the result of a plain scan.
 #[test]
 fn best_atom_is_the_same_in_any_block_order() {
@@ -365,8 +365,8 @@ fn best_atom_is_the_same_in_any_block_order() {
 }
 
 /// Exact ties between blocks: every atom of the second half of the dictionary repeats one of the first half
-/// (in another block), and each filter's reconstruction, whose phase 2 takes the candidate blocks in
-/// decreasing order of their bounds, is bitwise that of the exact kernel, which scans them in order. (That
+/// (in another block), and each filter's reconstruction, whose phase 2 takes the candidate block with the
+/// largest bound first, is bitwise that of the exact kernel, which scans them in order. (That
 /// the best atom does not depend on the order, ties included, is checked directly by
 /// `best_atom_is_the_same_in_any_block_order`.)
 #[test]
