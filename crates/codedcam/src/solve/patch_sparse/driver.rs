@@ -173,8 +173,9 @@ impl<'a> Problem<'a> {
                 table,
                 half,
                 fp16,
+                #[cfg(target_arch = "x86_64")]
+                q8,
                 patterns,
-                ..
             } => {
                 let np = *patterns;
                 let w = self.mask.dim().2;
@@ -196,10 +197,7 @@ impl<'a> Problem<'a> {
                     half,
                     fp16: *fp16,
                     #[cfg(target_arch = "x86_64")]
-                    q8: match &self.rows {
-                        Rows::Table { q8, .. } => q8.as_ref(),
-                        Rows::Direct { .. } => None,
-                    },
+                    q8: q8.as_ref(),
                 };
                 stats = self.omp_group(s, ys.len() * nc, table, filters, bstride);
                 for (r, strip) in strips.chunks_mut(row_len).enumerate() {
@@ -726,6 +724,8 @@ impl Scratch {
             Rows::Direct { .. } => LineBuf::<f32>::zeroed(pb.nb * n * BK),
             Rows::Table { .. } => LineBuf::default(),
         };
+        #[cfg(target_arch = "x86_64")]
+        let q8 = matches!(pb.rows, Rows::Table { q8: Some(_), .. });
         Scratch {
             offs: vec![0; g * n],
             y: vec![0.0; g * n],
@@ -781,19 +781,22 @@ impl Scratch {
                 _ => Vec::new(),
             },
             #[cfg(target_arch = "x86_64")]
-            rq8: match pb.rows {
-                Rows::Table { q8: Some(_), .. } => vec![0; g * n.div_ceil(GROUP)],
-                _ => Vec::new(),
+            rq8: if q8 {
+                vec![0; g * n.div_ceil(GROUP)]
+            } else {
+                Vec::new()
             },
             #[cfg(target_arch = "x86_64")]
-            offs8: match pb.rows {
-                Rows::Table { q8: Some(_), .. } => vec![0; g * n.div_ceil(GROUP) * GROUP],
-                _ => Vec::new(),
+            offs8: if q8 {
+                vec![0; g * n.div_ceil(GROUP) * GROUP]
+            } else {
+                Vec::new()
             },
             #[cfg(target_arch = "x86_64")]
-            meta8: match pb.rows {
-                Rows::Table { q8: Some(_), .. } => vec![Q8Patch::default(); g],
-                _ => Vec::new(),
+            meta8: if q8 {
+                vec![Q8Patch::default(); g]
+            } else {
+                Vec::new()
             },
             g,
             active: Vec::with_capacity(g),

@@ -257,7 +257,6 @@ impl Pass<'_> {
     ) {
         const { assert!(Q * W == BK) };
         let n = self.n;
-        let w = W;
         let Norms { invn, mut lazy } = norms;
         assert!(lazy.is_none() || Q == QUARTERS);
         let (na, nb) = (self.active.len(), self.nb);
@@ -308,7 +307,7 @@ impl Pass<'_> {
                 for (qt, &u) in parts(b2, ai2).iter().enumerate() {
                     if u > lb[ai2] {
                         for &o in &self.offs[q * n..(q + 1) * n] {
-                            for l in (qt * w..(qt + 1) * w).step_by(16) {
+                            for l in (qt * W..(qt + 1) * W).step_by(16) {
                                 prefetch(&self.blocks[base + o as usize + l]);
                             }
                         }
@@ -334,8 +333,8 @@ impl Pass<'_> {
                 if u <= lb[ai] || u < best[p].0 {
                     continue;
                 }
-                let l0 = qt * w;
-                let lanes = bp * BK + l0..bp * BK + l0 + w;
+                let l0 = qt * W;
+                let lanes = bp * BK + l0..bp * BK + l0 + W;
                 let a = match &mut lazy {
                     // The part's norms are only bounded: computed now, exactly as the first sweep of the
                     // f32 kernel computes them (the norms do not depend on the residual; any lane width

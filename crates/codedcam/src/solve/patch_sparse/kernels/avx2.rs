@@ -5,7 +5,7 @@
 //! that filter's time on AMD Zen 3; bfloat16 trades 3 bits of precision, covered by a wider margin, for
 //! cheaper widening.)
 
-use super::{block_correlations, prefetch, prefetch_norms, update_best, NextBlock, Pass, Roots};
+use super::{block_correlations, prefetch_norms, update_best, NextBlock, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
 use crate::solve::patch_sparse::filter::QUARTERS;
 use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
@@ -110,7 +110,7 @@ unsafe fn widen(x: __m256i) -> (__m256, __m256) {
 /// # Safety
 /// AVX must be available.
 #[inline(always)]
-pub(crate) unsafe fn hmax(v: __m256) -> f32 {
+unsafe fn hmax(v: __m256) -> f32 {
     // SAFETY: the caller guarantees AVX.
     unsafe {
         let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
@@ -282,12 +282,16 @@ impl Pass<'_> {
                             acc[2 * v + 1] = _mm256_fmadd_ps(hi, c, acc[2 * v + 1]);
                         }
                     }
-                    for (v, &a) in acc.iter().enumerate() {
-                        let kv = _mm256_set1_ps(kap[kbase + v / 2]);
-                        // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
-                        let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
-                        bound(v, a, sinv, kv);
-                    }
+                    // SAFETY: AVX2 and FMA are enabled on this function.
+                    unsafe {
+                        later_bounds(
+                            &acc,
+                            &sinvn[inv_base..inv_base + BK],
+                            &kap[kbase..kbase + QUARTERS],
+                            (marg_abs, marg_rel),
+                            (&mut upq, &mut loq),
+                        )
+                    };
                 }
                 // SAFETY: AVX is enabled on this function.
                 unsafe {
@@ -324,6 +328,33 @@ pub(crate) unsafe fn lane_bounds(
         let up = _mm256_fmadd_ps(aabs, sinv, marg);
         let lo = _mm256_fmsub_ps(aabs, _mm256_mul_ps(sinv, kv), marg);
         (up, lo)
+    }
+}
+
+/// A later sweep's bounds of one (block, patch) from its 64 approximate correlations `c` (eight vectors),
+/// its lanes' `s` (`sinvn`, 64 values) and its quarters' `κ` (`kap`, four), with the patch's margins `marg`
+/// ([`lane_bounds`]), into each quarter's largest upper and lower bounds `(upq, loq)`.
+///
+/// # Safety
+/// AVX2 and FMA must be available.
+#[inline(always)]
+pub(crate) unsafe fn later_bounds(
+    c: &[__m256; 8],
+    sinvn: &[f32],
+    kap: &[f32],
+    (marg_abs, marg_rel): (__m256, __m256),
+    (upq, loq): (&mut [__m256; QUARTERS], &mut [__m256; QUARTERS]),
+) {
+    assert!(sinvn.len() >= BK && kap.len() >= QUARTERS);
+    for (v, &a) in c.iter().enumerate() {
+        // SAFETY: the caller guarantees AVX2 and FMA; 8·v + 8 <= BK <= sinvn.len() (asserted).
+        unsafe {
+            let kv = _mm256_set1_ps(kap[v / 2]);
+            let sinv = _mm256_loadu_ps(sinvn.as_ptr().add(8 * v));
+            let (up, lo) = lane_bounds(a, sinv, kv, marg_abs, marg_rel);
+            upq[v / 2] = _mm256_max_ps(upq[v / 2], up);
+            loq[v / 2] = _mm256_max_ps(loq[v / 2], lo);
+        }
     }
 }
 

@@ -2,7 +2,7 @@
 //! filter of later sweeps (the half-precision table through f32 multiply-adds, 16 lanes), and the
 //! conversions and square roots they need.
 
-use super::{block_correlations, prefetch, prefetch_norms, update_best, NextBlock, Pass, Roots};
+use super::{block_correlations, prefetch_norms, update_best, NextBlock, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
 use crate::solve::patch_sparse::filter::HalfInputs;
 use crate::solve::patch_sparse::BK;

@@ -5,7 +5,7 @@
 //! The integer sums carry no rounding at all; the two quantisations give a rigorous margin per patch
 //! ([`quantise_residuals`]), and phase 2 recomputes the candidate blocks exactly, as for every filter.
 
-use super::avx2::{lane_bounds, store_bounds};
+use super::avx2::{later_bounds, store_bounds};
 use super::{prefetch_norms, NextBlock, Pass};
 use crate::solve::patch_sparse::filter::QUARTERS;
 use crate::solve::patch_sparse::table::LineBuf;
@@ -323,16 +323,18 @@ impl Pass<'_> {
                 let zf = _mm256_setzero_ps();
                 let mut upq = [zf; QUARTERS];
                 let mut loq = [zf; QUARTERS];
-                for (v, &a) in acc.iter().enumerate() {
-                    let kv = _mm256_set1_ps(kap[kbase + v / 2]);
-                    let c = _mm256_mul_ps(_mm256_cvtepi32_ps(a), delta);
-                    // SAFETY: inv_base + BK <= sinvn.len() (asserted above).
-                    let sinv = unsafe { _mm256_loadu_ps(sinvn.as_ptr().add(inv_base + 8 * v)) };
-                    // SAFETY: AVX2 and FMA are enabled on this function.
-                    let (up, lo) = unsafe { lane_bounds(c, sinv, kv, marg_abs, marg_rel) };
-                    upq[v / 2] = _mm256_max_ps(upq[v / 2], up);
-                    loq[v / 2] = _mm256_max_ps(loq[v / 2], lo);
-                }
+                // c̃ = Δ·X, exact X converted to f32 (|X| < 2²⁴), then one rounding.
+                let c = acc.map(|x| _mm256_mul_ps(_mm256_cvtepi32_ps(x), delta));
+                // SAFETY: AVX2 and FMA are enabled on this function.
+                unsafe {
+                    later_bounds(
+                        &c,
+                        &sinvn[inv_base..inv_base + BK],
+                        &kap[kbase..kbase + QUARTERS],
+                        (marg_abs, marg_rel),
+                        (&mut upq, &mut loq),
+                    )
+                };
                 // SAFETY: AVX is enabled on this function.
                 unsafe {
                     store_bounds(

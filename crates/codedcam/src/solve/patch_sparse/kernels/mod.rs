@@ -209,34 +209,17 @@ macro_rules! pass_body {
     ($self:ident, $best:ident, $invn:ident, $roots:ident, $fma:expr, $first:expr, $w:expr) => {{
         let n = $self.n;
         let nact = $self.active.len().max(1);
-        let lines = $self.bstride.div_ceil(16);
-        let per_patch = lines.div_ceil(nact);
         for b in 0..$self.nb {
-            let slice = &$self.blocks[b * $self.bstride..(b + 1) * $self.bstride];
-            let next = if b + 1 < $self.nb {
-                &$self.blocks[(b + 1) * $self.bstride..(b + 2) * $self.bstride]
-            } else {
-                &$self.blocks[0..0]
-            };
-            let mut cursor = 0usize;
+            let (slice, mut stream) =
+                NextBlock::new($self.blocks, b, $self.nb, $self.bstride, nact);
             for (ai, &p) in $self.active.iter().enumerate() {
                 let p = p as usize;
                 if !$first {
                     // The norms of the patch after the next one.
-                    if let Some(&q) = $self.active.get(ai + 2) {
-                        let base = (b * $self.g + q as usize) * BK;
-                        for l in (0..BK).step_by(16) {
-                            prefetch(&$invn[base + l]);
-                        }
-                    }
+                    prefetch_norms($invn, b, $self.g, $self.active, ai);
                 }
                 // Bring the next block of rows towards the cache while this one is used.
-                for _ in 0..per_patch {
-                    if cursor < next.len() {
-                        prefetch(&next[cursor]);
-                        cursor += 16;
-                    }
-                }
+                stream.step();
                 let offs = &$self.offs[p * n..(p + 1) * n];
                 let r = &$self.r[p * n..(p + 1) * n];
                 let (a, q) = block_correlations::<{ $fma }, { $first }, { $w }>(slice, offs, r);
@@ -309,8 +292,8 @@ pub(crate) fn sqrt_max_half(src: &[f32], dst: &mut [u16]) -> f32 {
 
 /// Block `b` of a filter's table (`nb` blocks of `bstride` values), and the stream that brings the next
 /// block towards L2 while this one serves the `nact` patches of the band: each [`NextBlock::step`] (one per
-/// patch) prefetches its share of the next block's cache lines (`line` values each).
-#[cfg(target_arch = "x86_64")]
+/// patch) prefetches its share of the next block's cache lines (`line` values each; a no-op but for the
+/// cursor where the processor has no prefetch hint).
 pub(crate) struct NextBlock<'t, T> {
     next: &'t [T],
     cursor: usize,
@@ -318,7 +301,6 @@ pub(crate) struct NextBlock<'t, T> {
     line: usize,
 }
 
-#[cfg(target_arch = "x86_64")]
 impl<'t, T> NextBlock<'t, T> {
     /// Block `b` of `table` and the stream over block `b + 1` (none after the last).
     pub(crate) fn new(
@@ -349,6 +331,7 @@ impl<'t, T> NextBlock<'t, T> {
     pub(crate) fn step(&mut self) {
         for _ in 0..self.per_patch {
             if self.cursor < self.next.len() {
+                #[cfg(target_arch = "x86_64")]
                 // SAFETY: cursor < next.len(); prefetching never faults, and SSE is part of the x86_64
                 // baseline.
                 unsafe {
@@ -363,9 +346,9 @@ impl<'t, T> NextBlock<'t, T> {
     }
 }
 
-/// Prefetches the column-norm bounds `sinvn[block][patch]` of block `b` for the active patch two after
-/// `ai` (`g` patches per block of norms), which the filters read once per (block, patch).
-#[cfg(target_arch = "x86_64")]
+/// Prefetches the column norms (`invn`, or the filters' bounds `sinvn`, `[block][patch][lane]`) of block `b`
+/// for the active patch two after `ai` (`g` patches per block of norms), which the sweeps read once per
+/// (block, patch).
 #[inline(always)]
 pub(crate) fn prefetch_norms(sinvn: &[f32], b: usize, g: usize, active: &[u32], ai: usize) {
     if let Some(&q) = active.get(ai + 2) {

@@ -2,7 +2,7 @@
 //! vectorises for the baseline target, with separate multiplies and adds (without the FMA feature
 //! `f32::mul_add` would call libm).
 
-use super::{block_correlations, prefetch, update_best, Pass, Roots};
+use super::{block_correlations, prefetch_norms, update_best, NextBlock, Pass, Roots};
 use super::{sqrt_max, sqrt_max_half};
 use crate::solve::patch_sparse::BK;
 
