@@ -3,7 +3,7 @@
 //! Every SIMD path in the library asks [`Features::get`] (one run-time detection, cached) rather than calling
 //! `is_x86_feature_detected!` itself. The reconstruction's correlation kernel is chosen by [`Kernel`]: by
 //! default the fastest one the processor supports; the environment variable `CODEDCAM_KERNEL`
-//! (`portable`, `avx2`, `avx512` or `fp16`) forces one, so that every path can be run, and compared, on
+//! (`portable`, `avx2`, `avx512`, `vnni` or `fp16`) forces one, so that every path can be run, and compared, on
 //! the machine at hand ([`Kernel::select`]).
 
 use crate::{Error, Result};
@@ -24,6 +24,9 @@ pub struct Features {
     pub f16c: bool,
     /// AVX-512 Foundation (with AVX2 and FMA).
     pub avx512f: bool,
+    /// AVX512-VNNI and AVX512-BW: 8-bit integer dot products (`vpdpbusd`; Intel Ice Lake and later, AMD
+    /// Zen 4 and later).
+    pub avx512vnni: bool,
     /// AVX512-FP16 and AVX512-BW: half-precision arithmetic (Intel Sapphire Rapids and later).
     pub avx512fp16: bool,
 }
@@ -49,6 +52,9 @@ impl Features {
                 avx2_fma,
                 f16c: is_x86_feature_detected!("f16c"),
                 avx512f,
+                avx512vnni: avx512f
+                    && is_x86_feature_detected!("avx512vnni")
+                    && is_x86_feature_detected!("avx512bw"),
                 avx512fp16: avx512f
                     && is_x86_feature_detected!("avx512fp16")
                     && is_x86_feature_detected!("avx512bw"),
@@ -76,6 +82,9 @@ impl Features {
         }
         if self.avx512f {
             v.push("avx512f");
+        }
+        if self.avx512vnni {
+            v.push("avx512vnni avx512bw");
         }
         if self.avx512fp16 {
             v.push("avx512fp16 avx512bw");
@@ -109,17 +118,28 @@ pub enum Kernel {
     Avx2,
     /// AVX-512F, with the half-precision table read through f32 multiply-adds on later sweeps.
     Avx512,
+    /// AVX-512 with AVX512-VNNI: the AVX2 kernel's filters (bfloat16 first sweep, 8-bit later sweeps), the
+    /// 8-bit sweeps summed by `vpdpbusd` (64 products per instruction) and the exact recomputations in
+    /// 512-bit registers.
+    Vnni,
     /// AVX-512F with AVX512-FP16 multiply-adds for the filter of later sweeps.
     Fp16,
 }
 
 impl Kernel {
-    /// Every kernel, slowest first.
+    /// Every kernel, in order of preference: [`Kernel::best`] is the last one the processor supports
+    /// (`fp16` after `vnni`: on the processors that have both, only `fp16` has been measured).
     ///
     /// ```
     /// assert_eq!(codedcam::cpu::Kernel::ALL[0], codedcam::cpu::Kernel::Portable);
     /// ```
-    pub const ALL: [Kernel; 4] = [Kernel::Portable, Kernel::Avx2, Kernel::Avx512, Kernel::Fp16];
+    pub const ALL: [Kernel; 5] = [
+        Kernel::Portable,
+        Kernel::Avx2,
+        Kernel::Avx512,
+        Kernel::Vnni,
+        Kernel::Fp16,
+    ];
 
     /// The name `CODEDCAM_KERNEL` takes.
     ///
@@ -131,6 +151,7 @@ impl Kernel {
             Kernel::Portable => "portable",
             Kernel::Avx2 => "avx2",
             Kernel::Avx512 => "avx512",
+            Kernel::Vnni => "vnni",
             Kernel::Fp16 => "fp16",
         }
     }
@@ -145,6 +166,7 @@ impl Kernel {
             Kernel::Portable => "nothing",
             Kernel::Avx2 => "AVX2 and FMA",
             Kernel::Avx512 => "AVX-512F",
+            Kernel::Vnni => "AVX-512F, AVX512-BW and AVX512-VNNI",
             Kernel::Fp16 => "AVX512-FP16 and AVX512-BW",
         }
     }
@@ -160,6 +182,7 @@ impl Kernel {
             Kernel::Portable => true,
             Kernel::Avx2 => f.avx2_fma,
             Kernel::Avx512 => f.avx512f,
+            Kernel::Vnni => f.avx512vnni,
             Kernel::Fp16 => f.avx512fp16,
         }
     }
@@ -215,13 +238,13 @@ impl Kernel {
             Ok(v) => v.trim().parse().map(Some).map_err(|_| {
                 Error::param(
                     KERNEL_VAR,
-                    format!("must be one of portable, avx2, avx512, fp16, got {v:?}"),
+                    format!("must be one of portable, avx2, avx512, vnni, fp16, got {v:?}"),
                 )
             }),
             Err(std::env::VarError::NotPresent) => Ok(None),
             Err(std::env::VarError::NotUnicode(_)) => Err(Error::param(
                 KERNEL_VAR,
-                "must be one of portable, avx2, avx512, fp16 (got a non-UTF-8 value)",
+                "must be one of portable, avx2, avx512, vnni, fp16 (got a non-UTF-8 value)",
             )),
         }
     }
@@ -284,7 +307,7 @@ impl std::str::FromStr for Kernel {
             .ok_or_else(|| {
                 Error::param(
                     "kernel",
-                    format!("must be one of portable, avx2, avx512, fp16, got {s:?}"),
+                    format!("must be one of portable, avx2, avx512, vnni, fp16, got {s:?}"),
                 )
             })
     }

@@ -6,7 +6,7 @@
 use super::filter::Acc16;
 use super::filter::{HalfBuffers, HalfInputs, Norms, QUARTERS};
 #[cfg(target_arch = "x86_64")]
-use super::kernels::int8::{quantise_residuals, Q8Patch, Q8Table, GROUP};
+use super::kernels::int8::{quantise_residuals, Q8Patch, Q8Table, GROUP, R_MAX_AVX2, R_MAX_VNNI};
 use super::kernels::{axpy, prefetch, Isa, Pass, Roots};
 use super::table::{LineBuf, Rows};
 use super::{NeverOpen, Observer, Progress, SensingPath, StopRule, BK, MIN_COLUMN_NORM_SQ};
@@ -362,7 +362,7 @@ impl<'a> Problem<'a> {
                 false
             };
             // The AVX2 filter also runs the first sweep, bounding the column norms from its table.
-            if !half.is_empty() && self.isa == Isa::Avx2 {
+            if !half.is_empty() && self.isa.bf16_filters() {
                 // ‖r‖ of each active patch, once per sweep rather than once per block.
                 for (ai, &p) in s.active.iter().enumerate() {
                     s.rn[ai] = s.rnorm[p as usize].max(0.0).sqrt() as f32;
@@ -392,6 +392,11 @@ impl<'a> Problem<'a> {
                             &s.offs,
                             &q.scale,
                             &s.rn,
+                            if self.isa == Isa::Vnni {
+                                R_MAX_VNNI
+                            } else {
+                                R_MAX_AVX2
+                            },
                             &mut s.rq8,
                             &mut s.offs8,
                             &mut s.meta8,
@@ -399,13 +404,18 @@ impl<'a> Problem<'a> {
                 });
                 let (best, bup, lb, cands) = (&mut s.best, &mut s.bup, &mut s.lb, &mut s.cands);
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: `half` (and `q8`) are only built for the AVX2 kernel when AVX2 and FMA were
-                // checked; the first sweep comes before any other.
+                // SAFETY: `half` (and `q8`) are only built for the AVX2 and VNNI kernels when AVX2 and
+                // FMA were checked (and for VNNI, which `self.isa` names, AVX-512F, BW and VNNI); the
+                // first sweep comes before any other.
                 unsafe {
                     if let Some(q8) = q8 {
                         stats.int8_passes += s.active.len() as u64;
                         let q = (&q8.bytes[..], &s.rq8[..], &s.offs8[..], &s.meta8[..]);
-                        pass.run_avx2_i8(q, norms, best, bup, lb, cands)
+                        if self.isa == Isa::Vnni {
+                            pass.run_vnni_i8(q, norms, best, bup, lb, cands)
+                        } else {
+                            pass.run_avx2_i8(q, norms, best, bup, lb, cands)
+                        }
                     } else if first {
                         pass.run_avx2_half::<true>(h, norms, best, bup, lb, cands)
                     } else {
@@ -760,7 +770,7 @@ impl Scratch {
                     ref half,
                     fp16: false,
                     ..
-                } if !half.is_empty() && pb.isa == Isa::Avx2 => vec![0f32; g * pb.nb * QUARTERS],
+                } if !half.is_empty() && pb.isa.bf16_filters() => vec![0f32; g * pb.nb * QUARTERS],
                 _ => Vec::new(),
             },
             sinv16: match pb.rows {
@@ -775,7 +785,7 @@ impl Scratch {
             out16: vec![0; g.next_multiple_of(16)],
             out32: vec![0.0; g.next_multiple_of(16)],
             smax: match pb.rows {
-                Rows::Table { ref half, .. } if !half.is_empty() && pb.isa != Isa::Avx2 => {
+                Rows::Table { ref half, .. } if !half.is_empty() && !pb.isa.bf16_filters() => {
                     vec![0f32; g * pb.nb]
                 }
                 _ => Vec::new(),

@@ -211,6 +211,33 @@ impl Pass<'_> {
         self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
     }
 
+    /// [`Pass::run_avx2_i8`] with the VNNI kernel ([`Pass::bounds_i8_vnni`]), phase 2 in 512-bit registers.
+    ///
+    /// # Safety
+    /// AVX-512F, AVX512-BW, AVX512-VNNI, AVX2 and FMA must be available; otherwise as
+    /// [`Pass::run_avx2_i8`] (with residuals quantised for [`R_MAX_VNNI`](super::kernels::int8::R_MAX_VNNI)).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni,avx2,fma")]
+    pub(crate) unsafe fn run_vnni_i8(
+        &self,
+        q: (&[u8], &[u32], &[u32], &[super::kernels::int8::Q8Patch]),
+        mut norms: Norms<'_>,
+        best: &mut [(f32, u32)],
+        bup: &mut [f32],
+        lb: &mut [f32],
+        cands: &mut Vec<(u32, u32)>,
+    ) {
+        let (q8, rq, offs8, meta) = q;
+        let (bup, lb) = self.sweep_buffers(q8.len(), QUARTERS, bup, lb);
+        let (sinvn, kap) = norms
+            .lazy
+            .as_mut()
+            .expect("the AVX2 filter bounds the norms itself");
+        // SAFETY: the features are enabled on this function; the rows are checked above.
+        unsafe { self.bounds_i8_vnni(q8, rq, offs8, meta, sinvn, kap, bup, lb) };
+        self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
+    }
+
     /// The bounds of the active patches, `bup` `[block][active][part]` (`parts` per block) and `lb` (zeroed),
     /// after checking that every row the filter reads lies inside its block.
     fn sweep_buffers<'b>(

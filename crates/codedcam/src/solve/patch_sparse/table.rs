@@ -134,7 +134,7 @@ impl<'a> Problem<'a> {
             let fp16 = !half.is_empty() && kernel == Kernel::Fp16 && fp16_allowed(&table, n, np);
             #[cfg(target_arch = "x86_64")]
             let q8 = if !half.is_empty()
-                && Isa::of(kernel) == Isa::Avx2
+                && Isa::of(kernel).bf16_filters()
                 && std::env::var_os("CODEDCAM_NO_INT8").is_none()
             {
                 super::kernels::int8::Q8Table::new(&table, n * np, nb)
@@ -194,13 +194,13 @@ fn to_half(table: &[f32], n: usize, isa: Isa) -> LineBuf<u16> {
     // The AVX2 filter's margins are argued for rows of at most 1000 values (patches up to 31 x 31).
     if isa == Isa::Scalar
         || std::env::var_os("CODEDCAM_NO_HALF").is_some()
-        || (isa == Isa::Avx2 && n > 1000)
+        || (isa.bf16_filters() && n > 1000)
     {
         return LineBuf::default();
     }
     // Every value must have a finite half-precision image, or the bounds are void; with AVX2 (bfloat16) the
     // first sweep also sums the squares of `n` values in f32, which must stay finite (below 2¹²⁰).
-    let limit = if isa == Isa::Avx2 {
+    let limit = if isa.bf16_filters() {
         2f32.powi(60) / (n.max(1) as f32).sqrt()
     } else {
         6.0e4

@@ -115,10 +115,10 @@ fn solve(c: &Case, kernel: Kernel, filter: Filter) -> (Array3<f32>, Used) {
     (out, used)
 }
 
-/// Whether the 8-bit filter should run with `kernel` (AVX2, the half-precision table built and
+/// Whether the 8-bit filter should run with `kernel` (AVX2 or VNNI, the half-precision table built and
 /// `CODEDCAM_NO_INT8` unset).
 fn int8_expected(kernel: Kernel) -> bool {
-    kernel == Kernel::Avx2
+    matches!(kernel, Kernel::Avx2 | Kernel::Vnni)
         && std::env::var_os("CODEDCAM_NO_HALF").is_none()
         && std::env::var_os("CODEDCAM_NO_INT8").is_none()
 }
@@ -435,11 +435,11 @@ fn patches_beyond_the_filters_reach_are_solved_exactly() {
     for kernel in kernels_under_test() {
         let (exact, _) = solve(&c, kernel, Filter::Exact);
         let (filtered, used) = solve(&c, kernel, Filter::Int8);
-        if kernel == Kernel::Avx2 {
+        if matches!(kernel, Kernel::Avx2 | Kernel::Vnni) {
             assert_eq!(
                 used,
                 Used::None,
-                "the AVX2 filter ran on 1024-pixel patches"
+                "the {kernel} kernel's filter ran on 1024-pixel patches"
             );
         }
         assert_eq!(exact, filtered, "{kernel}");

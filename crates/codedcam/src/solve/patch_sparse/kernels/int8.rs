@@ -13,10 +13,13 @@ use crate::solve::patch_sparse::{BK, MIN_COLUMN_NORM_SQ};
 use core::arch::x86_64::*;
 use rayon::prelude::*;
 
-/// The largest magnitude of a quantised residual value: a pair of products of table bytes (at most 255,
-/// the values offset by 128) with it stays within `i16` (`2·255·63 = 32 130`), so `vpmaddubsw` never
-/// saturates.
-const R_MAX: f64 = 63.0;
+/// The largest magnitude of a quantised residual value for the AVX2 kernel: a pair of products of table
+/// bytes (at most 255, the values offset by 128) with it stays within `i16` (`2·255·63 = 32 130`), so
+/// `vpmaddubsw` never saturates.
+pub(crate) const R_MAX_AVX2: i32 = 63;
+/// The largest magnitude of a quantised residual value for the VNNI kernel, whose `vpdpbusd` sums the
+/// products in 32 bits: the whole signed byte (less −128, so that the range is symmetric).
+pub(crate) const R_MAX_VNNI: i32 = 127;
 
 /// Largest table value the 8-bit table is built for (larger ones keep the bfloat16 filter).
 const LIMIT: f32 = 1.0e18;
@@ -107,8 +110,9 @@ pub(crate) struct Q8Patch {
     pub(crate) rel: f32,
 }
 
-/// Quantises the residuals of the active patches for the 8-bit kernel: per patch, `v_j = r_j·σ_j` (the
-/// scale of row `j`), `Δ ≥ max|v_j|/63` and `r̂_j = round(v_j/Δ)`, packed four to a word (`rq`,
+/// Quantises the residuals of the active patches for the 8-bit kernels: per patch, `v_j = r_j·σ_j` (the
+/// scale of row `j`), `Δ ≥ max|v_j|/R` and `r̂_j = round(v_j/Δ)` (`R = r_max`, [`R_MAX_AVX2`] or
+/// [`R_MAX_VNNI`]), packed four to a word (`rq`,
 /// `[active][group]`, rows past `n` zero), the row offsets padded to whole groups (`offs8`,
 /// `[active][group·4]`), with [`Q8Patch`]. Returns `false` when a patch's numbers leave the range the
 /// margins are argued for (then the sweep keeps the bfloat16 filter).
@@ -118,10 +122,10 @@ pub(crate) struct Q8Patch {
 /// `e_j = v_j − Δ r̂_j` (computed exactly), `c − Δ·X = Σ r_j (a_j − σ_j q_j) + Σ e_j q_j`, and writing
 /// `q_j = a_j/σ_j + t_j` (`|t_j| ≤ ½`; rows with `σ_j = 0` are zero and drop out),
 /// `|c − Δ·X| ≤ ½Σ|r_j|σ_j + ‖(e_j/σ_j)‖·√q + ½Σ|e_j|` (Cauchy–Schwarz, `√q` the column's norm). The final
-/// rounding adds `2⁻²⁴·|Δ·X| ≤ 2⁻²⁴·63Δ·Σ|q_j| ≤ 4·10⁻⁶·Δ·(√q·√(Σσ_j⁻²) + n/2)`, and the f32 kernel's own
-/// sum differs from `c` by at most `2nε·‖r‖·√q`. So `|c_f32 − c̃| ≤ abs + rel·√q` with
-/// `abs = 0.5001·Σ|r_j|σ_j + 0.50005·Σ|e_j| + 2·10⁻⁶·Δ·n` and
-/// `rel = 1.0001·‖e/σ‖ + 4·10⁻⁶·Δ·√(Σσ_j⁻²) + 2nε·‖r‖`, both rounded up by `1 + 10⁻⁶ + 2nε` (which also covers
+/// rounding adds `2⁻²⁴·|Δ·X| ≤ 2⁻²⁴·RΔ·Σ|q_j| ≤ f·Δ·(√q·√(Σσ_j⁻²) + n/2)` with `f = 1.07·2⁻²⁴·R`, and the
+/// f32 kernel's own sum differs from `c` by at most `2nε·‖r‖·√q`. So `|c_f32 − c̃| ≤ abs + rel·√q` with
+/// `abs = 0.5001·Σ|r_j|σ_j + 0.50005·Σ|e_j| + ½f·Δ·n` and
+/// `rel = 1.0001·‖e/σ‖ + f·Δ·√(Σσ_j⁻²) + 2nε·‖r‖`, both rounded up by `1 + 10⁻⁶ + 2nε` (which also covers
 /// `√q` against the norm the f32 kernel computes). The f64 arithmetic of these sums is exact or within
 /// `2⁻⁵⁰` relative, far inside the factors.
 #[allow(clippy::too_many_arguments)]
@@ -132,10 +136,13 @@ pub(crate) fn quantise_residuals(
     offs: &[u32],
     scale: &[f32],
     rn: &[f32],
+    r_max: i32,
     rq: &mut [u32],
     offs8: &mut [u32],
     meta: &mut [Q8Patch],
 ) -> bool {
+    assert!((1..=127).contains(&r_max));
+    let r_max = r_max as f64;
     let groups = n.div_ceil(GROUP);
     for (ai, &p) in active.iter().enumerate() {
         let p = p as usize;
@@ -152,7 +159,7 @@ pub(crate) fn quantise_residuals(
             }
         }
         let delta = if vmax > 0.0 {
-            let d = vmax / R_MAX;
+            let d = vmax / r_max;
             let mut d32 = d as f32;
             if (d32 as f64) < d {
                 d32 = f32::from_bits(d32.to_bits() + 1);
@@ -181,7 +188,7 @@ pub(crate) fn quantise_residuals(
             let v = rj as f64 * sigma;
             // Nearest integer (any integer within reach is valid: the margins use the actual errors).
             const SHIFT: f64 = 6755399441055744.0; // 1.5·2⁵²
-            let q = ((v * inv_dd + SHIFT) - SHIFT).clamp(-R_MAX, R_MAX) as i32;
+            let q = ((v * inv_dd + SHIFT) - SHIFT).clamp(-r_max, r_max) as i32;
             sum += q;
             words[j / GROUP] |= ((q as i8 as u8) as u32) << (8 * (j % GROUP));
             let e = (v - dd * q as f64).abs();
@@ -192,11 +199,12 @@ pub(crate) fn quantise_residuals(
         }
         let eps = 2f64.powi(-24);
         // Table: ½Σ|r_j|σ_j. Residual: Σ e_j q_j with q_j = a_j/σ_j + t_j, |t_j| ≤ ½, is at most
-        // √q·‖e/σ‖ + ½Σ|e_j|. Final rounding of c̃: 2⁻²⁴·63Δ·Σ|q_j| ≤ 4·10⁻⁶·Δ·(√q·√Σσ⁻² + n/2). The f32
+        // √q·‖e/σ‖ + ½Σ|e_j|. Final rounding of c̃: 2⁻²⁴·RΔ·Σ|q_j| ≤ f·Δ·(√q·√Σσ⁻² + n/2). The f32
         // kernel's own sum: 2nε·‖r‖·√q.
-        let abs = 0.5001 * l1 + 1.0001 * 0.5 * e1 + 4e-6 * dd * n as f64 * 0.5;
+        let fin = 1.07 * eps * r_max;
+        let abs = 0.5001 * l1 + 1.0001 * 0.5 * e1 + fin * dd * n as f64 * 0.5;
         let rel =
-            1.0001 * e_sq.sqrt() + 4e-6 * dd * inv_sq.sqrt() + 2.0 * n as f64 * eps * rn[ai] as f64;
+            1.0001 * e_sq.sqrt() + fin * dd * inv_sq.sqrt() + 2.0 * n as f64 * eps * rn[ai] as f64;
         let up = |x: f64| (x * (1.0 + 1e-6 + 2.0 * n as f64 * eps)) as f32;
         let (abs, rel) = (up(abs), up(rel));
         // Every bound the kernel squares stays finite: |c̃| ≤ 127·n·max|v| (plus the margins), and
@@ -347,6 +355,176 @@ impl Pass<'_> {
             }
         }
     }
+
+    /// [`Pass::bounds_i8_avx2`] with AVX512-VNNI: the same integer sums `X` (bitwise the same bounds), four
+    /// rows of 64 atoms interleaved in 512-bit registers and summed by `vpdpbusd` (64 products per
+    /// instruction, in 32 bits, so the residual may use the whole signed byte, [`R_MAX_VNNI`]).
+    ///
+    /// The bytes are those of [`Q8Table`]: interleaving whole 64-byte rows, each 128-bit lane `k` of result
+    /// `i` holds the atoms AVX2 result `i` of half `k / 2` holds, so the low 256 bits of result `i` are the
+    /// AVX2 kernel's `acc[i]` (atoms `8i..8i + 8`) and the high ones its `acc[4 + i]`.
+    ///
+    /// # Safety
+    /// AVX-512F, AVX512-BW, AVX512-VNNI, AVX2 and FMA must be available; otherwise as
+    /// [`Pass::bounds_i8_avx2`].
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) unsafe fn bounds_i8_vnni(
+        &self,
+        q8: &[u8],
+        rq: &[u32],
+        offs8: &[u32],
+        meta: &[Q8Patch],
+        sinvn: &[f32],
+        kap: &[f32],
+        bup: &mut [f32],
+        lb: &mut [f32],
+    ) {
+        const { assert!(BK == 64) };
+        let n = self.n;
+        let groups = n.div_ceil(GROUP);
+        let nact = self.active.len().max(1);
+        assert!(
+            q8.len() >= self.nb * self.bstride
+                && sinvn.len() >= self.nb * self.g * BK
+                && kap.len() >= self.nb * self.g * QUARTERS
+                && bup.len() >= self.nb * nact * QUARTERS
+                && rq.len() >= self.active.len() * groups
+                && offs8.len() >= self.active.len() * groups * GROUP
+                && meta.len() >= self.active.len()
+                && n > 0
+                && n <= 1000
+        );
+        for b in 0..self.nb {
+            let (qslice, mut stream) = NextBlock::new(q8, b, self.nb, self.bstride, nact);
+            for (ai, &p) in self.active.iter().enumerate() {
+                let p = p as usize;
+                prefetch_norms(sinvn, b, self.g, self.active, ai);
+                stream.step();
+                let span = groups * GROUP;
+                let offs = &offs8[ai * span..(ai + 1) * span];
+                let next_offs = if ai + 1 < self.active.len() {
+                    &offs8[(ai + 1) * span..(ai + 2) * span]
+                } else {
+                    offs
+                };
+                let qp = qslice.as_ptr();
+                // SAFETY: every offset + BK is within the block (the caller's contract).
+                let row = |o: u32| unsafe { _mm512_loadu_si512(qp.add(o as usize) as *const _) };
+                let words = &rq[ai * groups..(ai + 1) * groups];
+                // Each lane starts at −128·Σr̂ (the table's offset), so that it ends at X = Σ r̂_j q_j.
+                let mut acc = [_mm512_set1_epi32(-meta[ai].corr); 4];
+                for ((&word, o), on) in words
+                    .iter()
+                    .zip(offs.chunks_exact(GROUP))
+                    .zip(next_offs.chunks_exact(GROUP))
+                {
+                    // The next patch's rows (one cache line each), a patch ahead.
+                    for &x in on {
+                        // SAFETY: x + BK is within the block; prefetching never faults.
+                        unsafe { _mm_prefetch(qp.add(x as usize) as *const i8, _MM_HINT_T0) };
+                    }
+                    let rr = _mm512_set1_epi32(word as i32);
+                    let (a, bb, c, d) = (row(o[0]), row(o[1]), row(o[2]), row(o[3]));
+                    let ab_lo = _mm512_unpacklo_epi8(a, bb);
+                    let ab_hi = _mm512_unpackhi_epi8(a, bb);
+                    let cd_lo = _mm512_unpacklo_epi8(c, d);
+                    let cd_hi = _mm512_unpackhi_epi8(c, d);
+                    acc[0] = _mm512_dpbusd_epi32(acc[0], _mm512_unpacklo_epi16(ab_lo, cd_lo), rr);
+                    acc[1] = _mm512_dpbusd_epi32(acc[1], _mm512_unpackhi_epi16(ab_lo, cd_lo), rr);
+                    acc[2] = _mm512_dpbusd_epi32(acc[2], _mm512_unpacklo_epi16(ab_hi, cd_hi), rr);
+                    acc[3] = _mm512_dpbusd_epi32(acc[3], _mm512_unpackhi_epi16(ab_hi, cd_hi), rr);
+                }
+                let m = meta[ai];
+                let kbase = (b * self.g + p) * QUARTERS;
+                let inv_base = (b * self.g + p) * BK;
+                // SAFETY: the features are enabled on this function.
+                unsafe {
+                    bounds_512(
+                        &acc,
+                        m,
+                        &sinvn[inv_base..inv_base + BK],
+                        &kap[kbase..kbase + QUARTERS],
+                        &mut bup[(b * nact + ai) * QUARTERS..],
+                        &mut lb[ai],
+                    )
+                };
+            }
+        }
+    }
+}
+
+/// The bounds of one (block, patch) from the VNNI kernel's four sums (result `i`: atoms `8i..8i + 8`, then
+/// `32 + 8i..40 + 8i`): bitwise those [`later_bounds`] and [`store_bounds`] draw from the same `X`, lane by
+/// lane the same operations in 512-bit registers, and the maxima (exact in any order) taken by shuffles.
+///
+/// # Safety
+/// AVX-512F and FMA must be available.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn bounds_512(
+    acc: &[__m512i; 4],
+    m: Q8Patch,
+    sinvn: &[f32],
+    kap: &[f32],
+    bup: &mut [f32],
+    lb: &mut f32,
+) {
+    assert!(sinvn.len() >= BK && kap.len() >= QUARTERS && bup.len() >= QUARTERS);
+    // SAFETY: the features are enabled on this function; the slices hold what is read (asserted).
+    unsafe {
+        let sp = sinvn.as_ptr();
+        // √invn of result i: lanes 8i..8i + 8 of the block, then 32 + 8i..40 + 8i.
+        let sinv = |i: usize| {
+            _mm512_castpd_ps(_mm512_insertf64x4::<1>(
+                _mm512_castpd256_pd512(_mm256_loadu_pd(sp.add(8 * i) as *const f64)),
+                _mm256_loadu_pd(sp.add(32 + 8 * i) as *const f64),
+            ))
+        };
+        // κ of result i's two halves: quarters i / 2 and 2 + i / 2.
+        let k4 = _mm512_castps128_ps512(_mm_loadu_ps(kap.as_ptr()));
+        let ka = _mm512_permutexvar_ps(
+            _mm512_setr_epi32(0, 0, 0, 0, 0, 0, 0, 0, 2, 2, 2, 2, 2, 2, 2, 2),
+            k4,
+        );
+        let kb = _mm512_permutexvar_ps(
+            _mm512_setr_epi32(1, 1, 1, 1, 1, 1, 1, 1, 3, 3, 3, 3, 3, 3, 3, 3),
+            k4,
+        );
+        let delta = _mm512_set1_ps(m.delta);
+        let (marg_abs, marg_rel) = (_mm512_set1_ps(m.abs), _mm512_set1_ps(m.rel));
+        let lane = |i: usize, kv: __m512| {
+            let c = _mm512_mul_ps(_mm512_cvtepi32_ps(acc[i]), delta);
+            let aabs = _mm512_abs_ps(c);
+            let s = sinv(i);
+            let marg = _mm512_fmadd_ps(marg_abs, s, marg_rel);
+            let up = _mm512_fmadd_ps(aabs, s, marg);
+            let lo = _mm512_fmsub_ps(aabs, _mm512_mul_ps(s, kv), marg);
+            (up, lo)
+        };
+        let (u0, l0) = lane(0, ka);
+        let (u1, l1) = lane(1, ka);
+        let (u2, l2) = lane(2, kb);
+        let (u3, l3) = lane(3, kb);
+        // 128-bit lanes of ua: quarter 0, 0, 2, 2; of ub: 1, 1, 3, 3.
+        let (ua, ub) = (_mm512_max_ps(u0, u1), _mm512_max_ps(u2, u3));
+        // [q0, q2, q1, q3] twice over, then each 128-bit lane's maximum in its first value.
+        let w = _mm512_max_ps(
+            _mm512_shuffle_f32x4::<0b10_00_10_00>(ua, ub),
+            _mm512_shuffle_f32x4::<0b11_01_11_01>(ua, ub),
+        );
+        let w = _mm512_max_ps(w, _mm512_permute_ps::<0b01_00_11_10>(w));
+        let w = _mm512_max_ps(w, _mm512_permute_ps::<0b10_11_00_01>(w));
+        let up = _mm512_castps512_ps128(_mm512_permutexvar_ps(
+            _mm512_setr_epi32(0, 8, 4, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+            w,
+        ));
+        let sq = _mm_mul_ps(_mm_mul_ps(up, up), _mm_set1_ps(1.0 + 1e-5));
+        _mm_storeu_ps(bup.as_mut_ptr(), sq);
+        let lov = _mm512_max_ps(_mm512_max_ps(l0, l1), _mm512_max_ps(l2, l3));
+        let lo = _mm512_reduce_max_ps(_mm512_max_ps(lov, _mm512_setzero_ps()));
+        *lb = lb.max(lo * lo * (1.0 - 1e-4));
+    }
 }
 
 #[cfg(test)]
@@ -418,8 +596,9 @@ mod tests {
         c
     }
 
-    /// Quantises `s`'s residual as one active patch: the words, padded offsets and margins.
-    fn quantise(s: &Setup, q8: &Q8Table) -> (Vec<u32>, Vec<u32>, Q8Patch) {
+    /// Quantises `s`'s residual as one active patch (values within `±r_max`): the words, padded offsets and
+    /// margins.
+    fn quantise(s: &Setup, q8: &Q8Table, r_max: i32) -> (Vec<u32>, Vec<u32>, Q8Patch) {
         let n = s.r.len();
         let groups = n.div_ceil(GROUP);
         let rn =
@@ -439,6 +618,7 @@ mod tests {
             &s.offs,
             &q8.scale,
             &[rn],
+            r_max,
             &mut rq,
             &mut offs8,
             &mut meta
@@ -510,14 +690,20 @@ mod tests {
         assert!(Q8Table::new(&s.table, rows, nb).is_some());
     }
 
-    /// The AVX2 kernel computes exactly the reference `c̃` (so the bytes' order, the offset correction and
-    /// the integer sums are right) and draws its bounds from it: with zero margins, each quarter's upper
-    /// bound is bitwise `max (|c̃|·s)²·(1 + 10⁻⁵)` over its lanes, and the lower bound the same with
-    /// `κ·s` and `1 − 10⁻⁴`; patches of 9 to 50 rows (whole groups of four and not), several blocks.
+    /// The 8-bit kernels (AVX2, and VNNI where the processor has it) compute exactly the reference `c̃` (so
+    /// the bytes' order, the offset correction and the integer sums are right) and draw their bounds from
+    /// it: with zero margins, each quarter's upper bound is bitwise `max (|c̃|·s)²·(1 + 10⁻⁵)` over its
+    /// lanes, and the lower bound the same with `κ·s` and `1 − 10⁻⁴`; patches of 9 to 50 rows (whole groups
+    /// of four and not), several blocks, residuals quantised to each kernel's range.
     #[test]
-    fn the_kernel_sums_as_the_reference() {
+    fn the_kernels_sum_as_the_reference() {
         // (Fails where CODEDCAM_TEST_KERNELS asks for a kernel this processor lacks.)
-        if !crate::solve::patch_sparse::tests::kernels_under_test().contains(&Kernel::Avx2) {
+        let under_test = crate::solve::patch_sparse::tests::kernels_under_test();
+        let kernels: Vec<Kernel> = [Kernel::Avx2, Kernel::Vnni]
+            .into_iter()
+            .filter(|k| under_test.contains(k))
+            .collect();
+        if kernels.is_empty() {
             println!("no AVX2 + FMA on this machine: the 8-bit filter is not used here");
             return;
         }
@@ -538,15 +724,14 @@ mod tests {
                 |rng, _| rng.random_range(-5.0..5.0),
             );
             let q8 = Q8Table::new(&s.table, rows, nb).unwrap();
-            let (rq, offs8, mut meta) = quantise(&s, &q8);
-            meta.abs = 0.0;
-            meta.rel = 0.0;
             let bstride = rows * BK;
             let sinvn: Vec<f32> = (0..nb * BK)
                 .map(|_| rng.random_range(0.5f32..2.0))
                 .collect();
-            let kappa = if round % 2 == 0 { 1.0 } else { 0.75 };
-            let kap = vec![kappa; nb * QUARTERS];
+            // A different κ per quarter (so that a quarter taking another's κ shows).
+            let kap: Vec<f32> = (0..nb * QUARTERS)
+                .map(|i| [1.0, 0.75, 0.875, 0.5][(i + round) % 4])
+                .collect();
             let pass = Pass {
                 g: 1,
                 blocks: &s.table,
@@ -560,51 +745,80 @@ mod tests {
                 nsel: &[0],
                 active: &[0],
             };
-            let mut bup = vec![0f32; nb * QUARTERS];
-            let mut lb = [0f32];
-            // SAFETY: AVX2 and FMA were detected above; every offset lies inside its block.
-            unsafe {
-                pass.bounds_i8_avx2(
-                    &q8.bytes,
-                    &rq,
-                    &offs8,
-                    &[meta],
-                    &sinvn,
-                    &kap,
-                    &mut bup,
-                    &mut lb,
-                )
-            };
-            let mut lo_max = 0f32;
-            for b in 0..nb {
-                let c = reference(&q8, bstride, b, n, &rq, &s.offs, meta.delta);
-                for qt in 0..QUARTERS {
-                    let lanes = qt * 16..qt * 16 + 16;
-                    let up = lanes
-                        .clone()
-                        .map(|l| c[l].abs() * sinvn[b * BK + l])
-                        .fold(0f32, f32::max);
-                    assert_eq!(
-                        bup[b * QUARTERS + qt],
-                        up * up * (1.0 + 1e-5),
-                        "n {n}, block {b}, quarter {qt}"
-                    );
-                    for l in lanes {
-                        lo_max = lo_max.max(c[l].abs() * (sinvn[b * BK + l] * kappa));
+            for &kernel in &kernels {
+                let r_max = if kernel == Kernel::Vnni {
+                    R_MAX_VNNI
+                } else {
+                    R_MAX_AVX2
+                };
+                let (rq, offs8, mut meta) = quantise(&s, &q8, r_max);
+                assert!(
+                    rq.iter()
+                        .flat_map(|w| w.to_le_bytes())
+                        .any(|b| (b as i8).abs() as i32 == r_max),
+                    "the largest residual value maps to ±{r_max}"
+                );
+                meta.abs = 0.0;
+                meta.rel = 0.0;
+                let mut bup = vec![0f32; nb * QUARTERS];
+                let mut lb = [0f32];
+                let args = (&q8.bytes[..], &rq[..], &offs8[..], &[meta][..]);
+                // SAFETY: each kernel's features were detected (kernels_under_test lists only supported
+                // kernels); every offset lies inside its block.
+                unsafe {
+                    if kernel == Kernel::Vnni {
+                        pass.bounds_i8_vnni(
+                            args.0, args.1, args.2, args.3, &sinvn, &kap, &mut bup, &mut lb,
+                        )
+                    } else {
+                        pass.bounds_i8_avx2(
+                            args.0, args.1, args.2, args.3, &sinvn, &kap, &mut bup, &mut lb,
+                        )
+                    }
+                };
+                let mut lo_max = 0f32;
+                for b in 0..nb {
+                    let c = reference(&q8, bstride, b, n, &rq, &s.offs, meta.delta);
+                    for qt in 0..QUARTERS {
+                        let lanes = qt * 16..qt * 16 + 16;
+                        let up = lanes
+                            .clone()
+                            .map(|l| c[l].abs() * sinvn[b * BK + l])
+                            .fold(0f32, f32::max);
+                        assert_eq!(
+                            bup[b * QUARTERS + qt],
+                            up * up * (1.0 + 1e-5),
+                            "{kernel}: n {n}, block {b}, quarter {qt}"
+                        );
+                        let kappa = kap[b * QUARTERS + qt];
+                        for l in lanes {
+                            lo_max = lo_max.max(c[l].abs() * (sinvn[b * BK + l] * kappa));
+                        }
                     }
                 }
+                assert_eq!(lb[0], lo_max * lo_max * (1.0 - 1e-4), "{kernel}: n {n}");
             }
-            assert_eq!(lb[0], lo_max * lo_max * (1.0 - 1e-4), "n {n}");
         }
     }
 
-    /// The margins hold: for every atom, the f32 correlation the exact kernel computes lies within
+    /// The margins hold for the AVX2 kernel's residual range.
+    #[test]
+    fn the_margins_bound_the_f32_correlations() {
+        margins_hold(R_MAX_AVX2);
+    }
+
+    /// The margins hold for the VNNI kernel's residual range.
+    #[test]
+    fn the_margins_bound_the_f32_correlations_vnni() {
+        margins_hold(R_MAX_VNNI);
+    }
+
+    /// The margins hold (residual values within `±r_max`): for every atom, the f32 correlation the exact kernel computes lies within
     /// `abs + rel·√q` of `c̃`, over rows whose scales span twelve decades within one patch, zero rows,
     /// residuals spanning decades with exact zeros and values on the rounding midpoints, and patch sizes
     /// that do not fill whole groups. On ordinary rows (scales alike, Gaussian-like residuals) the margin stays
     /// below 5 % of `‖r‖·√q`, so the filter keeps its power.
-    #[test]
-    fn the_margins_bound_the_f32_correlations() {
+    fn margins_hold(r_max: i32) {
         let mut rng = ChaCha8Rng::seed_from_u64(17);
         let mut worst = 0f64;
         for round in 0..300 {
@@ -642,7 +856,7 @@ mod tests {
                 },
             );
             let q8 = Q8Table::new(&s.table, s.rows, s.nb).unwrap();
-            let (rq, _, meta) = quantise(&s, &q8);
+            let (rq, _, meta) = quantise(&s, &q8, r_max);
             let rn =
                 s.r.iter()
                     .map(|&v| (v as f64) * (v as f64))
@@ -663,7 +877,7 @@ mod tests {
                     let err = (c32[k] as f64 - ct[k] as f64).abs();
                     assert!(
                         err <= margin,
-                        "round {round}, block {b}, atom {k}: |c − c̃| = {err:e} > {margin:e}"
+                        "±{r_max}: round {round}, block {b}, atom {k}: |c − c̃| = {err:e} > {margin:e}"
                     );
                     if !wild && q > 0.0 {
                         worst = worst.max(margin / (rn * q.sqrt()));
@@ -682,8 +896,8 @@ mod tests {
         let mut closest = 0f64;
         for round in 0..20 {
             let n = [25usize, 49][round % 2];
-            // Residual values m/63 (one of them ±1) quantise without error (so the residual's part of the
-            // margin is negligible here).
+            // Residual values m/r_max (one of them ±1) quantise without error (so the residual's part of
+            // the margin is negligible here).
             let mut s = setup(
                 &mut rng,
                 n,
@@ -692,11 +906,11 @@ mod tests {
                 |_, _| 1.0,
                 |rng, j| {
                     let m = if j == 0 {
-                        63
+                        r_max
                     } else {
-                        rng.random_range(-63i32..=63)
+                        rng.random_range(-r_max..=r_max)
                     };
-                    m as f32 / 63.0
+                    m as f32 / r_max as f32
                 },
             );
             // Distinct rows, each with its largest value in lane 0, fixing its scale.
@@ -712,7 +926,7 @@ mod tests {
             }
             let q8 = Q8Table::new(&s.table, s.rows, 1).unwrap();
             assert_eq!(q8.scale, sigma);
-            let (rq, _, meta) = quantise(&s, &q8);
+            let (rq, _, meta) = quantise(&s, &q8, r_max);
             let (c32, _) = block_correlations::<true, false, BK>(&s.table, &s.offs, &s.r);
             let ct = reference(&q8, s.rows * BK, 0, n, &rq, &s.offs, meta.delta);
             let q: f64 = s
@@ -745,7 +959,7 @@ mod tests {
             |rng, _| rng.random_range(-1.0..1.0),
         );
         let q8 = Q8Table::new(&s.table, s.rows, s.nb).unwrap();
-        let (rq, offs8, _) = quantise(&s, &q8);
+        let (rq, offs8, _) = quantise(&s, &q8, R_MAX_AVX2);
         assert!(rq
             .iter()
             .flat_map(|w| w.to_le_bytes())
@@ -762,6 +976,7 @@ mod tests {
                 &s.offs,
                 &q8.scale,
                 &[bad * 5.0],
+                R_MAX_AVX2,
                 &mut rq,
                 &mut offs8,
                 &mut meta,

@@ -8,10 +8,15 @@
 use super::{BK, MIN_COLUMN_NORM_SQ};
 use crate::cpu::Kernel;
 
-/// Which exact kernel a sweep runs (the instruction set of [`Kernel`]).
+/// Which exact kernel a sweep runs and which filters (the instruction set of [`Kernel`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Isa {
+    /// AVX-512F: exact sweeps in 512-bit registers, the f16 (or AVX512-FP16) filter of later sweeps.
     Avx512,
+    /// AVX-512 with VNNI: exact sweeps in 512-bit registers, the AVX2 kernel's filters, 8-bit sweeps by
+    /// `vpdpbusd`.
+    Vnni,
+    /// AVX2 + FMA: the bfloat16 and 8-bit filters.
     Avx2,
     Scalar,
 }
@@ -22,8 +27,15 @@ impl Isa {
         match kernel {
             Kernel::Portable => Isa::Scalar,
             Kernel::Avx2 => Isa::Avx2,
+            Kernel::Vnni => Isa::Vnni,
             Kernel::Avx512 | Kernel::Fp16 => Isa::Avx512,
         }
+    }
+
+    /// Whether the sweeps run the AVX2 kernel's filters (the bfloat16 table, whose first sweep bounds the
+    /// column norms, and the 8-bit table of later sweeps).
+    pub(crate) fn bf16_filters(self) -> bool {
+        matches!(self, Isa::Avx2 | Isa::Vnni)
     }
 }
 
@@ -382,7 +394,7 @@ pub(crate) fn to_half(isa: Isa, t: &[f32], h: &mut [u16]) {
         // SAFETY: AVX-512F was checked when the kernel was chosen.
         Isa::Avx512 => unsafe { avx512::to_half_avx512(t, h) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => avx2::to_bf16_pairs(t, h),
+        Isa::Avx2 | Isa::Vnni => avx2::to_bf16_pairs(t, h),
         _ => unreachable!("no half-precision table for the portable kernel"),
     }
 }
@@ -401,9 +413,13 @@ impl Pass<'_> {
         match (isa, first) {
             #[cfg(target_arch = "x86_64")]
             // SAFETY (each arm): the kernel's features were checked when it was chosen (Kernel::select).
-            (Isa::Avx512, true) => unsafe { self.run_avx512::<true>(best, invn, roots) },
+            (Isa::Avx512 | Isa::Vnni, true) => unsafe {
+                self.run_avx512::<true>(best, invn, roots)
+            },
             #[cfg(target_arch = "x86_64")]
-            (Isa::Avx512, false) => unsafe { self.run_avx512::<false>(best, invn, roots) },
+            (Isa::Avx512 | Isa::Vnni, false) => unsafe {
+                self.run_avx512::<false>(best, invn, roots)
+            },
             #[cfg(target_arch = "x86_64")]
             (Isa::Avx2, true) => unsafe { self.run_avx2::<true>(best, invn, roots) },
             #[cfg(target_arch = "x86_64")]
