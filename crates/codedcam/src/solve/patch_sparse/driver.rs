@@ -416,6 +416,8 @@ impl<'a> Problem<'a> {
                         } else {
                             pass.run_avx2_i8(q, norms, best, bup, lb, cands)
                         }
+                    } else if first && self.isa == Isa::Vnni {
+                        pass.run_vnni_first(h, norms, best, bup, lb, cands)
                     } else if first {
                         pass.run_avx2_half::<true>(h, norms, best, bup, lb, cands)
                     } else {

@@ -211,6 +211,32 @@ impl Pass<'_> {
         self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
     }
 
+    /// The first sweep of the VNNI kernel: [`Pass::run_avx2_half`] with `FIRST`, phase 1 in 512-bit registers
+    /// ([`Pass::bounds_bf16_first_avx512`], bitwise the same bounds) and phase 2 too.
+    ///
+    /// # Safety
+    /// AVX-512F, AVX2 and FMA must be available.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(crate) unsafe fn run_vnni_first(
+        &self,
+        h: HalfInputs<'_>,
+        mut norms: Norms<'_>,
+        best: &mut [(f32, u32)],
+        bup: &mut [f32],
+        lb: &mut [f32],
+        cands: &mut Vec<(u32, u32)>,
+    ) {
+        let (bup, lb) = self.sweep_buffers(h.half.len(), QUARTERS, bup, lb);
+        let (sinvn, kap) = norms
+            .lazy
+            .as_mut()
+            .expect("the AVX2 filter bounds the norms itself");
+        // SAFETY: the features are enabled on this function; the rows are checked above.
+        unsafe { self.bounds_bf16_first_avx512(h.half, h.rn, sinvn, kap, bup, lb) };
+        self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
+    }
+
     /// [`Pass::run_avx2_i8`] with the VNNI kernel ([`Pass::bounds_i8_vnni`]), phase 2 in 512-bit registers.
     ///
     /// # Safety

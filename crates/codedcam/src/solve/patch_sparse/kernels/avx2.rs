@@ -589,4 +589,91 @@ mod tests {
             );
         }
     }
+
+    /// The VNNI kernel's first sweep in 512-bit registers draws bitwise the AVX2 kernel's bounds: `sinvn`,
+    /// `kap`, every quarter's upper bound and the lower bounds, for several patches (so that the next
+    /// patch's rows and each patch's slots are read right), patch sizes that are odd and even, and columns
+    /// on both sides of the norm threshold (so that unsure quarters occur).
+    #[test]
+    fn the_512_bit_first_sweep_is_the_avx2_one() {
+        if !crate::solve::patch_sparse::tests::kernels_under_test().contains(&Kernel::Vnni) {
+            println!("no AVX-512 VNNI on this machine: the 512-bit first sweep is not used here");
+            return;
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        for (round, n) in [49usize, 9, 25, 50].into_iter().enumerate() {
+            let (rows, nb, g) = (40, 3, 5);
+            let bstride = rows * BK;
+            let table: Vec<f32> = (0..nb * bstride)
+                .map(|i| {
+                    let lane = i % BK;
+                    let scale = if (lane + round).is_multiple_of(9) {
+                        (MIN_COLUMN_NORM_SQ / n as f32).sqrt() * rng.random_range(0.9f32..1.1)
+                    } else {
+                        rng.random_range(0.01f32..2.0)
+                    };
+                    scale * rng.random_range(-1.0f32..1.0)
+                })
+                .collect();
+            let mut half = vec![0u16; table.len()];
+            to_bf16_pairs(&table, &mut half);
+            let offs: Vec<u32> = (0..g * n)
+                .map(|_| (rng.random_range(0..rows) * BK) as u32)
+                .collect();
+            let r: Vec<f32> = (0..g * n).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+            let active: Vec<u32> = vec![0, 2, 3, 4];
+            let rn: Vec<f32> = active
+                .iter()
+                .map(|&p| {
+                    let p = p as usize;
+                    r[p * n..(p + 1) * n]
+                        .iter()
+                        .map(|&v| (v as f64).powi(2))
+                        .sum::<f64>()
+                        .sqrt() as f32
+                })
+                .collect();
+            let pass = Pass {
+                g,
+                blocks: &table,
+                bstride,
+                nb,
+                n,
+                cap: 1,
+                offs: &offs,
+                r: &r,
+                sel: &[0; 5],
+                nsel: &[0; 5],
+                active: &active,
+            };
+            let run = |wide: bool| {
+                let mut sinvn = vec![0f32; nb * g * BK];
+                let mut kap = vec![0f32; nb * g * QUARTERS];
+                let mut bup = vec![0f32; nb * active.len() * QUARTERS];
+                let mut lb = vec![0f32; active.len()];
+                // SAFETY: AVX-512F, AVX2 and FMA were detected (the VNNI kernel is supported); every offset
+                // lies inside its block.
+                unsafe {
+                    if wide {
+                        pass.bounds_bf16_first_avx512(
+                            &half, &rn, &mut sinvn, &mut kap, &mut bup, &mut lb,
+                        )
+                    } else {
+                        pass.bounds_bf16_avx2::<true>(
+                            &half, &rn, &mut sinvn, &mut kap, &mut bup, &mut lb,
+                        )
+                    }
+                };
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+                (bits(&sinvn), bits(&kap), bits(&bup), bits(&lb))
+            };
+            let (narrow, wide) = (run(false), run(true));
+            assert!(
+                narrow.1.contains(&0f32.to_bits()),
+                "n {n}: no unsure quarter"
+            );
+            assert!(narrow.2.iter().any(|&u| u != 0), "n {n}: no bound");
+            assert_eq!(narrow, wide, "n {n}");
+        }
+    }
 }

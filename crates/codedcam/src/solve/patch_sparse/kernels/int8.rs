@@ -412,19 +412,15 @@ impl Pass<'_> {
                 // SAFETY: every offset + BK is within the block (the caller's contract).
                 let row = |o: u32| unsafe { _mm512_loadu_si512(qp.add(o as usize) as *const _) };
                 let words = &rq[ai * groups..(ai + 1) * groups];
-                // Each lane starts at −128·Σr̂ (the table's offset), so that it ends at X = Σ r̂_j q_j.
-                let mut acc = [_mm512_set1_epi32(-meta[ai].corr); 4];
-                for ((&word, o), on) in words
-                    .iter()
-                    .zip(offs.chunks_exact(GROUP))
-                    .zip(next_offs.chunks_exact(GROUP))
-                {
-                    // The next patch's rows (one cache line each), a patch ahead.
-                    for &x in on {
+                // One group of four rows into `acc`, and the next patch's rows of that group (one cache
+                // line each) prefetched, a patch ahead.
+                let group = |acc: &mut [__m512i; 4], gi: usize| {
+                    for &x in &next_offs[gi * GROUP..(gi + 1) * GROUP] {
                         // SAFETY: x + BK is within the block; prefetching never faults.
                         unsafe { _mm_prefetch(qp.add(x as usize) as *const i8, _MM_HINT_T0) };
                     }
-                    let rr = _mm512_set1_epi32(word as i32);
+                    let o = &offs[gi * GROUP..(gi + 1) * GROUP];
+                    let rr = _mm512_set1_epi32(words[gi] as i32);
                     let (a, bb, c, d) = (row(o[0]), row(o[1]), row(o[2]), row(o[3]));
                     let ab_lo = _mm512_unpacklo_epi8(a, bb);
                     let ab_hi = _mm512_unpackhi_epi8(a, bb);
@@ -434,7 +430,20 @@ impl Pass<'_> {
                     acc[1] = _mm512_dpbusd_epi32(acc[1], _mm512_unpackhi_epi16(ab_lo, cd_lo), rr);
                     acc[2] = _mm512_dpbusd_epi32(acc[2], _mm512_unpacklo_epi16(ab_hi, cd_hi), rr);
                     acc[3] = _mm512_dpbusd_epi32(acc[3], _mm512_unpackhi_epi16(ab_hi, cd_hi), rr);
+                };
+                // Two sets of sums, even and odd groups, so that twice as many `vpdpbusd` are in flight
+                // (the integer sums are exact: X does not depend on how they are split). The first starts
+                // at −128·Σr̂ (the table's offset), so that the total is X = Σ r̂_j q_j.
+                let mut acc = [_mm512_set1_epi32(-meta[ai].corr); 4];
+                let mut acc2 = [_mm512_setzero_si512(); 4];
+                for gi in (0..groups - 1).step_by(2) {
+                    group(&mut acc, gi);
+                    group(&mut acc2, gi + 1);
                 }
+                if groups % 2 == 1 {
+                    group(&mut acc, groups - 1);
+                }
+                let acc: [__m512i; 4] = core::array::from_fn(|i| _mm512_add_epi32(acc[i], acc2[i]));
                 let m = meta[ai];
                 let kbase = (b * self.g + p) * QUARTERS;
                 let inv_base = (b * self.g + p) * BK;
