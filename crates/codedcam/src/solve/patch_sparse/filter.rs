@@ -314,7 +314,18 @@ impl Pass<'_> {
         assert!(lazy.is_none() || Q == QUARTERS);
         let (na, nb) = (self.active.len(), self.nb);
         let parts = |b: usize, ai: usize| &bup[(b * na + ai) * Q..(b * na + ai + 1) * Q];
-        let bound = |b: usize, ai: usize| parts(b, ai).iter().fold(0f32, |m, &u| m.max(u));
+        // The largest of a block's part bounds (at least 0; a plain comparison, which compiles to `maxss`,
+        // rather than `f32::max` and its NaN test: a NaN part, which the filters never write, is ignored
+        // by both).
+        let bound = |b: usize, ai: usize| {
+            let mut m = 0f32;
+            for &u in parts(b, ai) {
+                if u > m {
+                    m = u;
+                }
+            }
+            m
+        };
         // The candidates (block, active patch), patch by patch, each patch's largest bound first, then in
         // block order: the block that holds the best atom usually comes first, and a block whose bound is below
         // the best score found so far is skipped below. ([`update_best`] keeps the best score and,
