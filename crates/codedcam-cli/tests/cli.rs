@@ -355,7 +355,11 @@ fn codedcam_kernel_forces_a_kernel_and_a_bad_one_is_an_error() {
     let out = dir.path().join("bogus.npy");
     assert_error(
         &run("sse9", &out),
-        &["CODEDCAM_KERNEL", "portable, avx2, avx512, fp16", "sse9"],
+        &[
+            "CODEDCAM_KERNEL",
+            "portable, avx2, avx512, vnni, fp16",
+            "sse9",
+        ],
     );
     assert!(!out.exists());
 }

@@ -536,7 +536,7 @@ fn errors_name_what_disagrees() {
 }
 
 /// The kernels to test: every one this processor supports (the portable one always). A kernel named in
-/// `CODEDCAM_TEST_KERNELS` (e.g. `avx512,fp16`) that this processor lacks fails the test.
+/// `CODEDCAM_TEST_KERNELS` (e.g. `avx512,vnni`) that this processor lacks fails the test.
 fn kernels_under_test() -> Vec<Kernel> {
     if let Ok(list) = std::env::var("CODEDCAM_TEST_KERNELS") {
         for k in Kernel::parse_list(&list).expect("CODEDCAM_TEST_KERNELS") {

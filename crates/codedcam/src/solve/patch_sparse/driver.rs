@@ -6,7 +6,9 @@
 use super::filter::Acc16;
 use super::filter::{HalfBuffers, HalfInputs, Norms, QUARTERS};
 #[cfg(target_arch = "x86_64")]
-use super::kernels::int8::{quantise_residuals, Q8Patch, Q8Table, GROUP, R_MAX_AVX2, R_MAX_VNNI};
+use super::kernels::int8::{
+    quantise_residuals, Q8Inputs, Q8Patch, Q8Table, GROUP, R_MAX_AVX2, R_MAX_VNNI,
+};
 use super::kernels::{axpy, prefetch, Isa, Pass, Roots};
 use super::table::{LineBuf, Rows};
 use super::{NeverOpen, Observer, Progress, SensingPath, StopRule, BK, MIN_COLUMN_NORM_SQ};
@@ -410,7 +412,12 @@ impl<'a> Problem<'a> {
                 unsafe {
                     if let Some(q8) = q8 {
                         stats.int8_passes += s.active.len() as u64;
-                        let q = (&q8.bytes[..], &s.rq8[..], &s.offs8[..], &s.meta8[..]);
+                        let q = Q8Inputs {
+                            q8: &q8.bytes,
+                            rq: &s.rq8,
+                            offs8: &s.offs8,
+                            meta: &s.meta8,
+                        };
                         if self.isa == Isa::Vnni {
                             pass.run_vnni_i8(q, norms, best, bup, lb, cands)
                         } else {

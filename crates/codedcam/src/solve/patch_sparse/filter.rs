@@ -193,21 +193,20 @@ impl Pass<'_> {
     #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn run_avx2_i8(
         &self,
-        q: (&[u8], &[u32], &[u32], &[super::kernels::int8::Q8Patch]),
+        q: super::kernels::int8::Q8Inputs<'_>,
         mut norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
-        let (q8, rq, offs8, meta) = q;
-        let (bup, lb) = self.sweep_buffers(q8.len(), QUARTERS, bup, lb);
+        let (bup, lb) = self.sweep_buffers(q.q8.len(), QUARTERS, bup, lb);
         let (sinvn, kap) = norms
             .lazy
             .as_mut()
             .expect("the AVX2 filter bounds the norms itself");
         // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_i8_avx2(q8, rq, offs8, meta, sinvn, kap, bup, lb) };
+        unsafe { self.bounds_i8_avx2(q, sinvn, kap, bup, lb) };
         self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
     }
 
@@ -246,21 +245,20 @@ impl Pass<'_> {
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni,avx2,fma")]
     pub(crate) unsafe fn run_vnni_i8(
         &self,
-        q: (&[u8], &[u32], &[u32], &[super::kernels::int8::Q8Patch]),
+        q: super::kernels::int8::Q8Inputs<'_>,
         mut norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
-        let (q8, rq, offs8, meta) = q;
-        let (bup, lb) = self.sweep_buffers(q8.len(), QUARTERS, bup, lb);
+        let (bup, lb) = self.sweep_buffers(q.q8.len(), QUARTERS, bup, lb);
         let (sinvn, kap) = norms
             .lazy
             .as_mut()
             .expect("the AVX2 filter bounds the norms itself");
         // SAFETY: the features are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_i8_vnni(q8, rq, offs8, meta, sinvn, kap, bup, lb) };
+        unsafe { self.bounds_i8_vnni(q, sinvn, kap, bup, lb) };
         self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
     }
 

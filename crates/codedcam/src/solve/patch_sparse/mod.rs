@@ -28,7 +28,9 @@
 //! norms as well), the later ones an 8-bit copy (a quarter of the f32 bytes: one scale per row, exact
 //! integer sums, a margin from the actual rounding errors; `CODEDCAM_NO_INT8` keeps the bfloat16 one), and
 //! the bounds are per quarter of a block, so phase 2 recomputes only the quarters (16 atoms, one cache line
-//! of each f32 row) that may hold the best atom. Where the processor has AVX512-FP16 (Sapphire Rapids and later) the
+//! of each f32 row) that may hold the best atom. The VNNI kernel (AVX-512 with AVX512-VNNI: Intel Ice Lake
+//! and later, AMD Zen 4 and later) runs the same filters with 512-bit registers, its 8-bit sums by `vpdpbusd`
+//! (64 products per instruction, residuals to ±127). Where the processor has AVX512-FP16 (Sapphire Rapids and later) the
 //! approximate scores are multiply-adds in half precision too (`vfmadd231ph`, 32 lanes, a wider but still
 //! rigorous bound; `CODEDCAM_NO_FP16` turns it off), blocked for the L1 cache: the rows of a group of about
 //! seven patch positions (all patterns, ~30 KiB) serve every patch of the band before the next group, the
@@ -41,7 +43,7 @@
 //! The code is split by concern: this file holds the API; `driver` the lock-step OMP (bands, the least-squares
 //! updates, the overlap sums); `table` the pattern table and its buffers; `filter` the two phases of the
 //! half-precision sweeps and their bounds; `kernels/` the sweeps themselves (`portable`, `avx2`, `avx512`,
-//! `fp16`, and `int8`, the AVX2 filter's 8-bit table and kernel).
+//! `fp16`, and `int8`, the 8-bit table and its AVX2 and VNNI kernels).
 //!
 //! Measured figures (the `codedcam bench reconstruct` case, 450×300, T = 36, K = 10 000, M = 7, stride 1,
 //! sparsity 10: 130 536 patches, 1.28 TFLOP of correlations) are in the README.

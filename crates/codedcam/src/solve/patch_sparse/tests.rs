@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// The kernels to test: every one this processor supports. A kernel named in `CODEDCAM_TEST_KERNELS`
-/// (e.g. `avx512,fp16`, as a CI job on such a host sets it) that this processor lacks fails the test
+/// (e.g. `avx512,vnni`, as a CI job on such a host sets it) that this processor lacks fails the test
 /// instead of being skipped.
 pub(super) fn kernels_under_test() -> Vec<Kernel> {
     if let Ok(list) = std::env::var("CODEDCAM_TEST_KERNELS") {

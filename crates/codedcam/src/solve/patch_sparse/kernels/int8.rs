@@ -1,9 +1,10 @@
-//! The 8-bit filter of the AVX2 kernel's later sweeps: the table quantised to one byte per value with one
-//! scale per row, the residual to 7 bits with that scale folded in, and exact integer dot products
-//! (`vpmaddubsw`, 32 products per instruction, then `vpmaddwd`), so that a row of a block is one cache line
-//! (half the bytes of the bfloat16 table, which the first sweep still reads, as it also bounds the norms).
-//! The integer sums carry no rounding at all; the two quantisations give a rigorous margin per patch
-//! ([`quantise_residuals`]), and phase 2 recomputes the candidate blocks exactly, as for every filter.
+//! The 8-bit filter of the later sweeps of the AVX2 and VNNI kernels: the table quantised to one byte per
+//! value with one scale per row, the residual to 7 bits (AVX2) or 8 (VNNI) with that scale folded in, and
+//! exact integer dot products (AVX2: `vpmaddubsw`, 32 products per instruction, then `vpmaddwd`; AVX512-VNNI:
+//! `vpdpbusd`, 64 products summed in 32 bits), so that a row of a block is one cache line (half the bytes of
+//! the bfloat16 table, which the first sweep still reads, as it also bounds the norms). The integer sums carry
+//! no rounding at all; the two quantisations give a rigorous margin per patch ([`quantise_residuals`]), and
+//! phase 2 recomputes the candidate blocks exactly, as for every filter.
 
 use super::avx2::{later_bounds, store_bounds};
 use super::{prefetch_norms, NextBlock, Pass};
@@ -224,6 +225,39 @@ pub(crate) fn quantise_residuals(
     true
 }
 
+/// The 8-bit inputs of a later sweep: the table's bytes ([`Q8Table`]), and per active patch the quantised
+/// residual words, padded row offsets and margins ([`quantise_residuals`]).
+#[derive(Clone, Copy)]
+pub(crate) struct Q8Inputs<'a> {
+    pub(crate) q8: &'a [u8],
+    pub(crate) rq: &'a [u32],
+    pub(crate) offs8: &'a [u32],
+    pub(crate) meta: &'a [Q8Patch],
+}
+
+impl Pass<'_> {
+    /// Checks that the 8-bit kernels' buffers hold what they read and write (and `0 < n ≤ 1000`, so that
+    /// `|X| < 2²⁴` is exact in f32); returns the groups of rows per patch and the active patches (at least 1).
+    fn check_q8(&self, q: Q8Inputs<'_>, sinvn: &[f32], kap: &[f32], bup: &[f32]) -> (usize, usize) {
+        const { assert!(BK == 64) };
+        let n = self.n;
+        let groups = n.div_ceil(GROUP);
+        let nact = self.active.len().max(1);
+        assert!(
+            q.q8.len() >= self.nb * self.bstride
+                && sinvn.len() >= self.nb * self.g * BK
+                && kap.len() >= self.nb * self.g * QUARTERS
+                && bup.len() >= self.nb * nact * QUARTERS
+                && q.rq.len() >= self.active.len() * groups
+                && q.offs8.len() >= self.active.len() * groups * GROUP
+                && q.meta.len() >= self.active.len()
+                && n > 0
+                && n <= 1000
+        );
+        (groups, nact)
+    }
+}
+
 impl Pass<'_> {
     /// Phase 1 of the 8-bit filter (later sweeps of the AVX2 kernel): per block and active patch, the
     /// correlations `c̃` in integers from [`Q8Table`] and the residuals [`quantise_residuals`] wrote, and
@@ -237,33 +271,21 @@ impl Pass<'_> {
     /// `sinvn` / `kap` `nb·g·BK` / `nb·g·4` values (filled by a first sweep), `n ≤ 1000` (so that `|X| < 2²⁴` is
     /// exact in f32).
     #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
     pub(crate) unsafe fn bounds_i8_avx2(
         &self,
-        q8: &[u8],
-        rq: &[u32],
-        offs8: &[u32],
-        meta: &[Q8Patch],
+        q: Q8Inputs<'_>,
         sinvn: &[f32],
         kap: &[f32],
         bup: &mut [f32],
         lb: &mut [f32],
     ) {
-        const { assert!(BK == 64) };
-        let n = self.n;
-        let groups = n.div_ceil(GROUP);
-        let nact = self.active.len().max(1);
-        assert!(
-            q8.len() >= self.nb * self.bstride
-                && sinvn.len() >= self.nb * self.g * BK
-                && kap.len() >= self.nb * self.g * QUARTERS
-                && bup.len() >= self.nb * nact * QUARTERS
-                && rq.len() >= self.active.len() * groups
-                && offs8.len() >= self.active.len() * groups * GROUP
-                && meta.len() >= self.active.len()
-                && n > 0
-                && n <= 1000
-        );
+        let Q8Inputs {
+            q8,
+            rq,
+            offs8,
+            meta,
+        } = q;
+        let (groups, nact) = self.check_q8(q, sinvn, kap, bup);
         let ones = _mm256_set1_epi16(1);
         for b in 0..self.nb {
             let (qslice, mut stream) = NextBlock::new(q8, b, self.nb, self.bstride, nact);
@@ -368,33 +390,21 @@ impl Pass<'_> {
     /// AVX-512F, AVX512-BW, AVX512-VNNI, AVX2 and FMA must be available; otherwise as
     /// [`Pass::bounds_i8_avx2`].
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni,avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
     pub(crate) unsafe fn bounds_i8_vnni(
         &self,
-        q8: &[u8],
-        rq: &[u32],
-        offs8: &[u32],
-        meta: &[Q8Patch],
+        q: Q8Inputs<'_>,
         sinvn: &[f32],
         kap: &[f32],
         bup: &mut [f32],
         lb: &mut [f32],
     ) {
-        const { assert!(BK == 64) };
-        let n = self.n;
-        let groups = n.div_ceil(GROUP);
-        let nact = self.active.len().max(1);
-        assert!(
-            q8.len() >= self.nb * self.bstride
-                && sinvn.len() >= self.nb * self.g * BK
-                && kap.len() >= self.nb * self.g * QUARTERS
-                && bup.len() >= self.nb * nact * QUARTERS
-                && rq.len() >= self.active.len() * groups
-                && offs8.len() >= self.active.len() * groups * GROUP
-                && meta.len() >= self.active.len()
-                && n > 0
-                && n <= 1000
-        );
+        let Q8Inputs {
+            q8,
+            rq,
+            offs8,
+            meta,
+        } = q;
+        let (groups, nact) = self.check_q8(q, sinvn, kap, bup);
         for b in 0..self.nb {
             let (qslice, mut stream) = NextBlock::new(q8, b, self.nb, self.bstride, nact);
             for (ai, &p) in self.active.iter().enumerate() {
@@ -771,18 +781,19 @@ mod tests {
                 meta.rel = 0.0;
                 let mut bup = vec![0f32; nb * QUARTERS];
                 let mut lb = [0f32];
-                let args = (&q8.bytes[..], &rq[..], &offs8[..], &[meta][..]);
+                let q = Q8Inputs {
+                    q8: &q8.bytes,
+                    rq: &rq,
+                    offs8: &offs8,
+                    meta: &[meta],
+                };
                 // SAFETY: each kernel's features were detected (kernels_under_test lists only supported
                 // kernels); every offset lies inside its block.
                 unsafe {
                     if kernel == Kernel::Vnni {
-                        pass.bounds_i8_vnni(
-                            args.0, args.1, args.2, args.3, &sinvn, &kap, &mut bup, &mut lb,
-                        )
+                        pass.bounds_i8_vnni(q, &sinvn, &kap, &mut bup, &mut lb)
                     } else {
-                        pass.bounds_i8_avx2(
-                            args.0, args.1, args.2, args.3, &sinvn, &kap, &mut bup, &mut lb,
-                        )
+                        pass.bounds_i8_avx2(q, &sinvn, &kap, &mut bup, &mut lb)
                     }
                 };
                 let mut lo_max = 0f32;

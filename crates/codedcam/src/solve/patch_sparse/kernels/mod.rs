@@ -1,7 +1,7 @@
 //! The correlation sweep `A_pᵀ r` over all atom blocks for the active patches of a band, and its kernels:
 //! [`portable`] (stable Rust loops), [`avx2`] (AVX2 + FMA, and the bfloat16 filter), [`int8`] (the AVX2
-//! filter's 8-bit later sweeps), [`avx512`] (AVX-512F, and its f16 filter) and [`fp16`] (the AVX512-FP16
-//! filter). Every exact kernel runs the same
+//! filter's 8-bit later sweeps, with AVX2 or with AVX512-VNNI), [`avx512`] (AVX-512F, its f16 filter, and the
+//! VNNI kernel's 512-bit first sweep) and [`fp16`] (the AVX512-FP16 filter). Every exact kernel runs the same
 //! per-lane arithmetic ([`block_correlations`], [`update_best`]) compiled for its instruction set, so the two
 //! FMA kernels give bitwise the same scores.
 
