@@ -100,9 +100,9 @@ impl Features {
 /// ```
 pub const KERNEL_VAR: &str = "CODEDCAM_KERNEL";
 
-/// A correlation kernel of the patch-sparse reconstruction. Every kernel selects the same atoms: the two
-/// FMA kernels and the half-precision filters give bitwise the same video, the portable one (separate
-/// multiply and add) the same to rounding.
+/// A correlation kernel of the patch-sparse reconstruction. Every kernel selects the same atoms: the SIMD
+/// kernels (fused multiply-adds, AVX2 or AVX-512 exact sweeps) and their filters give bitwise the same
+/// video, the portable one (separate multiply and add) the same to rounding.
 ///
 /// ```
 /// use codedcam::cpu::Kernel;
