@@ -74,6 +74,7 @@ pub(crate) fn gram(a: &[f32], k: usize, n: usize) -> Vec<f32> {
 }
 
 /// True when the AVX2 + FMA kernels can run (the library's one detection, [`crate::cpu::Features`]).
+#[cfg(target_arch = "x86_64")]
 #[inline]
 fn fast_x86() -> bool {
     crate::cpu::Features::get().avx2_fma

@@ -4,7 +4,9 @@
 //! patch grid.
 
 use super::filter::Acc16;
-use super::filter::{HalfBuffers, HalfInputs, Norms, QUARTERS};
+#[cfg(target_arch = "x86_64")]
+use super::filter::HalfBuffers;
+use super::filter::{HalfInputs, Norms, QUARTERS};
 #[cfg(target_arch = "x86_64")]
 use super::kernels::int8::{
     quantise_residuals, Q8Inputs, Q8Patch, Q8Table, GROUP, R_MAX_AVX2, R_MAX_VNNI,
@@ -668,6 +670,7 @@ impl Filters<'_> {
 }
 
 /// Per-thread working memory, reused across rows of patches.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) struct Scratch {
     offs: Vec<u32>,
     y: Vec<f32>,

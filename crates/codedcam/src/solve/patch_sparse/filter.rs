@@ -14,7 +14,10 @@ use super::kernels::{
 use super::BK;
 use rayon::prelude::*;
 
+// The filters run on x86-64 only: elsewhere their inputs, buffers and phase 2 are compiled but unused.
+
 /// The read-only inputs of a half-precision sweep.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 #[derive(Clone, Copy)]
 pub(crate) struct HalfInputs<'a> {
     /// The table in half precision.
@@ -40,6 +43,7 @@ pub(crate) struct HalfInputs<'a> {
 /// bounds the norms, the bounds `sinvn` (`s ≥ 1/√q`, `[block][patch][lane]`) and `kap` (`κ·s ≤ 1/√q`,
 /// `[block][patch][quarter]`) that it completes: where `kap` is 1, that quarter's `invn` is exact and its
 /// `sinvn` is `√invn`.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) struct Norms<'a> {
     pub(crate) invn: &'a mut [f32],
     /// `(sinvn, kap)` (the AVX2 filter), or `None` when `invn` is exact everywhere.
@@ -47,6 +51,7 @@ pub(crate) struct Norms<'a> {
 }
 
 /// The per-thread buffers of a half-precision sweep (all but `cands` only for the AVX512-FP16 one).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) struct HalfBuffers<'a> {
     /// The (block, active patch) pairs to recompute exactly (every half-precision sweep).
     pub(crate) cands: &'a mut Vec<(u32, u32)>,
@@ -264,6 +269,7 @@ impl Pass<'_> {
 
     /// The bounds of the active patches, `bup` `[block][active][part]` (`parts` per block) and `lb` (zeroed),
     /// after checking that every row the filter reads lies inside its block.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     fn sweep_buffers<'b>(
         &self,
         filter_len: usize,
@@ -296,6 +302,7 @@ impl Pass<'_> {
     /// one part of the block: a block is a candidate when one part may be, and only its parts whose bound
     /// allows are recomputed (a quarter of a block's rows is a quarter of its cache lines). With
     /// `norms.lazy`, `Q` is [`QUARTERS`] and `kap` has one value per part.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     #[allow(clippy::needless_range_loop)]
     #[inline(always)]
     fn exact_candidates<const Q: usize, const W: usize>(

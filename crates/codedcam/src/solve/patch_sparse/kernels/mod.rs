@@ -389,6 +389,8 @@ pub(crate) fn prefetch(v: &f32) {
 /// The half-precision table of `isa`'s filter (not [`Isa::Scalar`]): IEEE half precision (round to nearest
 /// even) for AVX-512, bfloat16 in the filter's order ([`avx2::to_bf16_pairs`]) for AVX2.
 pub(crate) fn to_half(isa: Isa, t: &[f32], h: &mut [u16]) {
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (t, h);
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: AVX-512F was checked when the kernel was chosen.
