@@ -378,9 +378,10 @@ impl Pass<'_> {
         }
     }
 
-    /// [`Pass::bounds_i8_avx2`] with AVX512-VNNI: the same integer sums `X` (bitwise the same bounds), four
-    /// rows of 64 atoms interleaved in 512-bit registers and summed by `vpdpbusd` (64 products per
-    /// instruction, in 32 bits, so the residual may use the whole signed byte, [`R_MAX_VNNI`]).
+    /// [`Pass::bounds_i8_avx2`] with AVX512-VNNI: from the same quantised residual, the same integer sums `X`
+    /// and bitwise the same bounds, four rows of 64 atoms interleaved in 512-bit registers and summed by
+    /// `vpdpbusd` (64 products per instruction, in 32 bits, so the residual may use the whole signed byte,
+    /// [`R_MAX_VNNI`], where the AVX2 kernel's 16-bit pairs allow [`R_MAX_AVX2`]).
     ///
     /// The bytes are those of [`Q8Table`]: interleaving whole 64-byte rows, each 128-bit lane `k` of result
     /// `i` holds the atoms AVX2 result `i` of half `k / 2` holds, so the low 256 bits of result `i` are the
