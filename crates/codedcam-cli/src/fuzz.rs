@@ -44,9 +44,16 @@ fn scratch() -> &'static Path {
 }
 
 /// Writes `bytes` as `name` in a fresh sub-folder `sub` of the scratch folder (its old files removed) and
-/// returns the file's path.
+/// returns the file's path. The sub-folder is the calling thread's own (`sub-N`, one `N` per thread), so
+/// that entry points called from several threads at once (the test harness runs the regression and seed
+/// tests side by side) never read each other's files.
 fn put(sub: &str, files: &[(&str, &[u8])]) -> Result<PathBuf> {
-    let dir = scratch().join(sub);
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    thread_local! {
+        static THREAD: usize = NEXT.fetch_add(1, Ordering::Relaxed);
+    }
+    let dir = scratch().join(format!("{sub}-{}", THREAD.with(|t| *t)));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     for (name, bytes) in files {
