@@ -171,20 +171,17 @@ impl Pass<'_> {
     pub(crate) unsafe fn run_avx2_half<const FIRST: bool>(
         &self,
         h: HalfInputs<'_>,
-        mut norms: Norms<'_>,
+        norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
-        let (bup, lb) = self.sweep_buffers(h.half.len(), QUARTERS, bup, lb);
-        let (sinvn, kap) = norms
-            .lazy
-            .as_mut()
-            .expect("the AVX2 filter bounds the norms itself");
-        // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_bf16_avx2::<FIRST>(h.half, h.rn, sinvn, kap, bup, lb) };
-        self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
+        let phase1 = |sinvn: &mut [f32], kap: &mut [f32], bup: &mut [f32], lb: &mut [f32]| {
+            // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked by quarter_sweep.
+            unsafe { self.bounds_bf16_avx2::<FIRST>(h.half, h.rn, sinvn, kap, bup, lb) }
+        };
+        self.quarter_sweep(h.half.len(), phase1, norms, best, bup, lb, cands);
     }
 
     /// A later sweep of the AVX2 kernel with the 8-bit filter: phase 1 ([`Pass::bounds_i8_avx2`] on the
@@ -199,20 +196,17 @@ impl Pass<'_> {
     pub(crate) unsafe fn run_avx2_i8(
         &self,
         q: super::kernels::int8::Q8Inputs<'_>,
-        mut norms: Norms<'_>,
+        norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
-        let (bup, lb) = self.sweep_buffers(q.q8.len(), QUARTERS, bup, lb);
-        let (sinvn, kap) = norms
-            .lazy
-            .as_mut()
-            .expect("the AVX2 filter bounds the norms itself");
-        // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_i8_avx2(q, sinvn, kap, bup, lb) };
-        self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
+        let phase1 = |sinvn: &mut [f32], kap: &mut [f32], bup: &mut [f32], lb: &mut [f32]| {
+            // SAFETY: AVX2 and FMA are enabled on this function; the rows are checked by quarter_sweep.
+            unsafe { self.bounds_i8_avx2(q, sinvn, kap, bup, lb) }
+        };
+        self.quarter_sweep(q.q8.len(), phase1, norms, best, bup, lb, cands);
     }
 
     /// The first sweep of the VNNI kernel: [`Pass::run_avx2_half`] with `FIRST`, phase 1 in 512-bit registers
@@ -225,20 +219,17 @@ impl Pass<'_> {
     pub(crate) unsafe fn run_vnni_first(
         &self,
         h: HalfInputs<'_>,
-        mut norms: Norms<'_>,
+        norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
-        let (bup, lb) = self.sweep_buffers(h.half.len(), QUARTERS, bup, lb);
-        let (sinvn, kap) = norms
-            .lazy
-            .as_mut()
-            .expect("the AVX2 filter bounds the norms itself");
-        // SAFETY: the features are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_bf16_first_avx512(h.half, h.rn, sinvn, kap, bup, lb) };
-        self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
+        let phase1 = |sinvn: &mut [f32], kap: &mut [f32], bup: &mut [f32], lb: &mut [f32]| {
+            // SAFETY: the features are enabled on this function; the rows are checked by quarter_sweep.
+            unsafe { self.bounds_bf16_first_avx512(h.half, h.rn, sinvn, kap, bup, lb) }
+        };
+        self.quarter_sweep(h.half.len(), phase1, norms, best, bup, lb, cands);
     }
 
     /// [`Pass::run_avx2_i8`] with the VNNI kernel ([`Pass::bounds_i8_vnni`]), phase 2 in 512-bit registers.
@@ -251,19 +242,41 @@ impl Pass<'_> {
     pub(crate) unsafe fn run_vnni_i8(
         &self,
         q: super::kernels::int8::Q8Inputs<'_>,
+        norms: Norms<'_>,
+        best: &mut [(f32, u32)],
+        bup: &mut [f32],
+        lb: &mut [f32],
+        cands: &mut Vec<(u32, u32)>,
+    ) {
+        let phase1 = |sinvn: &mut [f32], kap: &mut [f32], bup: &mut [f32], lb: &mut [f32]| {
+            // SAFETY: the features are enabled on this function; the rows are checked by quarter_sweep.
+            unsafe { self.bounds_i8_vnni(q, sinvn, kap, bup, lb) }
+        };
+        self.quarter_sweep(q.q8.len(), phase1, norms, best, bup, lb, cands);
+    }
+
+    /// A sweep of the quarter-bounded filters (AVX2 and VNNI kernels): checks the rows against the filter's
+    /// table (`filter_len` values), runs `phase1` on the lazy norms `(sinvn, kap)` and the bounds, then phase
+    /// 2. Inlined into each kernel's wrapper, so that both phases compile for its instruction set.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn quarter_sweep(
+        &self,
+        filter_len: usize,
+        phase1: impl FnOnce(&mut [f32], &mut [f32], &mut [f32], &mut [f32]),
         mut norms: Norms<'_>,
         best: &mut [(f32, u32)],
         bup: &mut [f32],
         lb: &mut [f32],
         cands: &mut Vec<(u32, u32)>,
     ) {
-        let (bup, lb) = self.sweep_buffers(q.q8.len(), QUARTERS, bup, lb);
+        let (bup, lb) = self.sweep_buffers(filter_len, QUARTERS, bup, lb);
         let (sinvn, kap) = norms
             .lazy
             .as_mut()
-            .expect("the AVX2 filter bounds the norms itself");
-        // SAFETY: the features are enabled on this function; the rows are checked above.
-        unsafe { self.bounds_i8_vnni(q, sinvn, kap, bup, lb) };
+            .expect("the AVX2 and VNNI filters bound the norms themselves");
+        phase1(sinvn, kap, bup, lb);
         self.exact_candidates::<QUARTERS, { BK / QUARTERS }>(norms, best, bup, lb, cands);
     }
 
