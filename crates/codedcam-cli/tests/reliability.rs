@@ -1278,3 +1278,64 @@ fn calibration_flags_are_budgeted_before_any_input_is_read() {
     ]);
     assert_error(&o, &["memory budget", "--bins"]);
 }
+
+/// A binary `(8, 64, 64)` mask whose pixels cycle through `patterns` distinct temporal codes.
+fn cycled_mask(path: &Path, patterns: u32) {
+    let m = Array3::from_shape_fn((8, 64, 64), |(t, y, x)| {
+        let code = 1 + ((y * 64 + x) as u32 % patterns);
+        ((code >> t) & 1) as f32
+    });
+    codedcam_io::save_npy(path, &m).unwrap();
+}
+
+#[test]
+fn omp_budgets_the_table_of_a_mask_with_many_temporal_patterns() {
+    // The OMP table holds a row per (pixel of a patch, temporal pattern, atom) in f32, bfloat16 and 8 bits:
+    // with 96 patterns and 4 000 atoms of 8 x 7 x 7 that is ~130 MiB, which the estimate from the dictionary's
+    // size alone (~55 MiB on one thread) did not count.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let dict = d.join("d.npy");
+    ok(&codedcam(&[
+        "dict",
+        "random",
+        "--patch",
+        "7",
+        "--frames",
+        "8",
+        "--atoms",
+        "4000",
+        "--seed",
+        "3",
+        "-o",
+        p(&dict),
+    ]));
+    let coded = d.join("coded.npy");
+    codedcam_io::save_npy(&coded, &ndarray::Array2::<f32>::from_elem((64, 64), 0.5)).unwrap();
+    for (patterns, fits) in [(96, false), (8, true)] {
+        let mask = d.join(format!("mask{patterns}.npy"));
+        cycled_mask(&mask, patterns);
+        let out = d.join(format!("out{patterns}.npy"));
+        let o = codedcam(&[
+            "--max-memory",
+            "100M",
+            "reconstruct",
+            p(&coded),
+            "--mask",
+            p(&mask),
+            "--dict",
+            p(&dict),
+            "--threads",
+            "1",
+            "-o",
+            p(&out),
+        ]);
+        if fits {
+            ok(&o);
+            assert!(out.is_file());
+        } else {
+            assert_budget_refusal(&o, &["--max-memory", "4000 atoms", "--mask"]);
+            assert!(!out.exists());
+        }
+    }
+}

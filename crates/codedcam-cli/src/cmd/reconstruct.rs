@@ -463,7 +463,14 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         Some(_) => t * 3,
         None => t,
     };
-    estimate_memory(&a, (held, h, w), dict.as_ref(), threads, 0)?;
+    estimate_memory(
+        &a,
+        (held, h, w),
+        dict.as_ref(),
+        threads,
+        0,
+        Some((&mask, &options, solver)),
+    )?;
     if matches!(
         solver,
         Solver::GapTv | Solver::P2c2 | Solver::GapTv3 | Solver::Desci | Solver::PnpDict
@@ -763,8 +770,12 @@ fn run_record(
 }
 
 /// The working set of a reconstruction, checked against the memory budget before it starts: the estimate,
-/// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each; three more with --report), the mask's operator, the
-/// dictionary with its per-mask tables, and each thread's patch scratch.
+/// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each; three more with --report), the
+/// mask's operator, the dictionary with its per-mask tables, and each thread's patch scratch. When the
+/// solver runs OMP (`omp`, or `desci --warm-start omp`), the mask's operator is then built (the first check
+/// counts it) and the patch solver's own figure is checked too
+/// ([`working_set`](codedcam::solve::patch_sparse::working_set): the table over the mask's distinct
+/// temporal patterns with the filters' copies, or the regrouped dictionary, and each thread's scratch).
 /// `held`: bytes held on top (a whole capture's images and videos).
 pub(super) fn estimate_memory(
     a: &ReconstructArgs,
@@ -772,6 +783,7 @@ pub(super) fn estimate_memory(
     dict: Option<&codedcam::dict::Dictionary>,
     threads: Option<usize>,
     held: u128,
+    omp: Option<(&codedcam::sensing::Mask, &SolverOptions, Solver)>,
 ) -> Result<()> {
     use crate::budget::bytes;
     let video = bytes(&[t, h, w], 4);
@@ -781,15 +793,35 @@ pub(super) fn estimate_memory(
     let per_thread = bytes(&[atoms.max(1), dim.max(64)], 4 * 4) + (8 << 20);
     // --report reads the estimate back and builds its animation (a clipped copy, the GIF's frames).
     let copies = if a.report { 8 } else { 5 };
+    let what = format!(
+        "reconstructing {t} x {h} x {w} (T x H x W){}",
+        dict.map_or(String::new(), |d| format!(" with {} atoms", d.len()))
+    );
+    let context = || format!("before reading on (--mask {})", a.mask.display());
     let total = video * copies + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128 + held;
-    crate::budget::check(
-        &format!(
-            "reconstructing {t} x {h} x {w} (T x H x W){}",
-            dict.map_or(String::new(), |d| format!(" with {} atoms", d.len()))
-        ),
-        total,
-    )
-    .with_context(|| format!("before reading on (--mask {})", a.mask.display()))
+    crate::budget::check(&what, total).with_context(context)?;
+    let Some((mask, options, solver)) = omp else {
+        return Ok(());
+    };
+    let runs_omp =
+        solver == Solver::Omp || (solver == Solver::Desci && options.warm_start == WarmStart::Omp);
+    let (Some(d), true) = (dict, runs_omp) else {
+        return Ok(());
+    };
+    let op = mask.operator().context("--mask")?;
+    // Settings the solver refuses are reported by the solver, with their flags.
+    let Ok(set) = codedcam::solve::patch_sparse::working_set(
+        op.mask(),
+        d.len(),
+        d.patch(),
+        &options.patch_sparse(),
+        threads,
+    ) else {
+        return Ok(());
+    };
+    let omp_total =
+        video * copies + bytes(&[atoms, dim], 4) + set + (8u128 << 20) * threads as u128 + held;
+    crate::budget::check(&what, total.max(omp_total)).with_context(context)
 }
 
 /// Parses `--schedule GREY:ITERATIONS,...`.

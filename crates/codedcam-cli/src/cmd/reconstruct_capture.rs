@@ -324,7 +324,14 @@ pub fn run(a: &ReconstructArgs, capture: Capture, setup: Setup) -> Result<()> {
     } else {
         0
     };
-    super::reconstruct::estimate_memory(a, (t, h, w), setup.dict.as_ref(), setup.threads, held)?;
+    super::reconstruct::estimate_memory(
+        a,
+        (t, h, w),
+        setup.dict.as_ref(),
+        setup.threads,
+        held,
+        Some((&setup.mask, &setup.options, setup.solver)),
+    )?;
     if !matches!(
         setup.solver,
         method::Solver::ThinOut | method::Solver::FlexibleVoxels

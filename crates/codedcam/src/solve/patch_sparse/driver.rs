@@ -43,6 +43,37 @@ pub(crate) struct Problem<'a> {
     pub(crate) never_open: Option<NeverOpen>,
 }
 
+/// Rows of patches per band, for `ncols` patches per row: bands are solved in lock-step (more patches share
+/// each block of the table).
+pub(crate) fn band_rows(ncols: usize) -> usize {
+    BAND_PATCHES.div_ceil(ncols.max(1)).clamp(1, MAX_BAND_ROWS)
+}
+
+/// Bands per parallel step on `threads` threads: enough that a thread seldom waits for the slowest band of a
+/// step.
+pub(crate) fn bands_per_step(threads: usize) -> usize {
+    (8 * threads).max(1)
+}
+
+/// The bytes [`Problem::solve`] allocates for a `(T, H, W)` mask on `threads` threads beyond each thread's
+/// [`Scratch`] (whose patches per band this returns too): a strip `(T, M, W)` per row of patches of the
+/// bands of one step, the coverage counts and the list of bands.
+pub(crate) fn solve_bytes(
+    grid: &PatchGrid,
+    (t, h, w): (usize, usize, usize),
+    m: usize,
+    threads: usize,
+) -> (u128, usize) {
+    let ncols = grid.cols().len();
+    let band = band_rows(ncols);
+    let nbands = grid.rows().len().div_ceil(band);
+    let strips = bands_per_step(threads).min(nbands) as u128 * (band * t * m * w) as u128 * 4;
+    (
+        strips + (h * w) as u128 * 4 + nbands as u128 * 16,
+        band * ncols,
+    )
+}
+
 /// What the driver counted.
 #[derive(Default, Clone, Copy)]
 pub(crate) struct Stats {
@@ -84,11 +115,9 @@ impl<'a> Problem<'a> {
         let ncols = grid.cols().len();
         let total = grid.len();
         let done = AtomicUsize::new(0);
-        // Bands of patch rows solved in lock-step (more patches share each block of the table).
-        let band = BAND_PATCHES.div_ceil(ncols).clamp(1, MAX_BAND_ROWS);
+        let band = band_rows(ncols);
         let bands: Vec<&[usize]> = rows.chunks(band).collect();
-        // Bands per parallel step: enough that a thread seldom waits for the slowest band of a step.
-        let chunk = (8 * rayon::current_num_threads()).max(1);
+        let chunk = bands_per_step(rayon::current_num_threads());
         let mut stats = Stats::default();
         let row_len = t * m * w;
         // Scratch and strips are reused from band to band: allocating them anew each time costs page faults
@@ -737,7 +766,72 @@ pub(crate) struct Scratch {
     direct: LineBuf<f32>,
 }
 
+/// Which of [`Scratch`]'s buffers a problem needs, for [`Scratch::bytes`].
+#[derive(Clone, Copy)]
+pub(crate) struct ScratchShape {
+    /// Pixels per patch, atoms per patch at most, sub-frames, blocks of atoms, patches solved together.
+    pub(crate) n: usize,
+    pub(crate) cap: usize,
+    pub(crate) t: usize,
+    pub(crate) nb: usize,
+    pub(crate) g: usize,
+    /// The direct path (rows formed per patch) rather than the table.
+    pub(crate) direct: bool,
+    /// A half-precision copy of the table, and whether the later sweeps multiply in half precision.
+    pub(crate) half: bool,
+    pub(crate) fp16: bool,
+    /// The AVX2 kernel's filters (`Isa::bf16_filters`), and with them the 8-bit table.
+    pub(crate) bf16: bool,
+    pub(crate) q8: bool,
+}
+
 impl Scratch {
+    /// The bytes [`Scratch::new`] allocates for a problem of this shape, with room for every (block, patch)
+    /// pair of a sweep in the candidate list (`cands`, which grows as needed).
+    pub(crate) fn bytes(sh: ScratchShape) -> u128 {
+        let ScratchShape {
+            n,
+            cap,
+            t,
+            nb,
+            g,
+            direct,
+            half,
+            fp16,
+            bf16,
+            q8,
+        } = sh;
+        let (n, cap, t, nb, g) = (n as u128, cap as u128, t as u128, nb as u128, g as u128);
+        let (bk, quarters, line) = (BK as u128, QUARTERS as u128, 64u128);
+        // Rows per group of the 8-bit kernels (int8::GROUP).
+        let groups = n.div_ceil(4);
+        let pick = |on: bool, b: u128| if on { b } else { 0 };
+        // offs, y, r, r16, offs_act (4 bytes per patch pixel); acc16; bup; lb, rnorm, eps, nsel, best, rn.
+        let per_patch = 5 * 4 * g * n
+            + g * 2 * bk
+            + g * nb * quarters * 4
+            + g * (4 + 8 + 8 + 1 + 8 + 4)
+            // sel, alpha, nu, rhs; cols; chol.
+            + g * cap * (4 + 8 + 8 + 8)
+            + g * cap * n * 8
+            + g * cap * cap * 8
+            // invn, and sinvn / kap / sinv16 / smax as the filters need them.
+            + g * nb * bk * 4
+            + line
+            + pick(half && !fp16, g * nb * bk * 4 + line)
+            + pick(half && !fp16 && bf16, g * nb * quarters * 4)
+            + pick(half && fp16, g * nb * bk * 2 + line)
+            + pick(half && !bf16, g * nb * 4)
+            // out16, out32; rq8, offs8, meta8; active; cands; gamma, est.
+            + g.next_multiple_of(16) * (2 + 4)
+            + pick(q8, g * groups * 4 + g * groups * 4 * 4 + g * 16)
+            + g * 4
+            + g * nb * 8
+            + cap * 8
+            + t * n * 4;
+        per_patch + pick(direct, nb * n * bk * 4 + line)
+    }
+
     fn new(pb: &Problem<'_>, g: usize) -> Self {
         let n = pb.n;
         let cap = pb.sparsity;

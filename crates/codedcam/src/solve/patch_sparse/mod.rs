@@ -420,6 +420,93 @@ pub fn reconstruct_atoms_into(
     run_atoms(op, coded, atoms, frames, patch, params, observer, out, None)
 }
 
+/// The memory, in bytes, that [`reconstruct`] (and the other entry points) allocates on top of its inputs
+/// and its output for `mask` (`(T, H, W)`), `atoms` atoms of `patch` x `patch` pixels and `params`, on
+/// `threads` threads (or `params.threads` where set): the sensing rows (the table over the mask's distinct
+/// temporal patterns with the filters' copies, or the regrouped dictionary), each thread's working memory
+/// and the strips of rows of patches in flight. It is an upper bound, reached when the filters' tables are
+/// built (they are not for tables whose values the filters cannot hold), so that a caller can check it
+/// against the memory at hand before the solver takes it. Errors are those the solver would report for the
+/// same settings (a kernel this processor lacks, a stride larger than the patch, a patch larger than the
+/// image).
+///
+/// ```
+/// use codedcam::solve::patch_sparse::{working_set, PatchSparseParams};
+/// let p = PatchSparseParams::default();
+/// // A single-bump mask (8 distinct patterns) and a random binary one (more than 96: no table).
+/// let bump = ndarray::Array3::from_shape_fn((8, 64, 64), |(t, y, x)| ((y * 5 + x * 3) % 8 == t) as u8 as f32);
+/// let random = ndarray::Array3::from_shape_fn((8, 64, 64), |(t, y, x)| ((y * 31 + x * 17 + t * 7) % 5 < 2) as u8 as f32);
+/// let a = working_set(bump.view(), 1000, 7, &p, 1).unwrap();
+/// let b = working_set(random.view(), 1000, 7, &p, 1).unwrap();
+/// assert!(a > 1000 * 49 * 8 * 4);
+/// assert!(b > 1000 * 8 * 49 * 4);
+/// assert!(working_set(bump.view(), 1000, 7, &p, 4).unwrap() > a);
+/// assert!(working_set(bump.view(), 1000, 65, &p, 1).is_err());
+/// ```
+pub fn working_set(
+    mask: ndarray::ArrayView3<'_, f32>,
+    atoms: usize,
+    patch: usize,
+    params: &PatchSparseParams,
+    threads: usize,
+) -> Result<u128> {
+    let params = params.validate()?;
+    let p = params.params();
+    let (t, h, w) = mask.dim();
+    if patch == 0 || patch > h || patch > w {
+        return Err(Error::param(
+            "patch",
+            format!(
+                "the patch size {patch} must be in 1..={} (the image is {h} x {w})",
+                h.min(w)
+            ),
+        ));
+    }
+    if p.stride > patch {
+        return Err(Error::param(
+            "stride",
+            format!("must be in 1..={patch} (the patch size), got {}", p.stride),
+        ));
+    }
+    let grid = PatchGrid::new(h, w, patch, p.stride)?;
+    let kernel = Kernel::select(p.kernel)?;
+    let isa = kernels::Isa::of(kernel);
+    let threads = p.threads.unwrap_or(threads).max(1);
+    let n = patch * patch;
+    let nb = atoms.max(1).div_ceil(BK);
+    let scan = table::Patterns::scan(mask, n, nb);
+    let direct = scan.too_many;
+    let rows = table::rows_bytes(
+        (t, h * w),
+        (!direct).then_some(scan.patterns.len()),
+        n,
+        nb,
+        isa,
+        threads,
+    );
+    let (solve, g) = driver::solve_bytes(&grid, (t, h, w), patch, threads);
+    let half = !direct && table::half_wanted(n, isa);
+    let shape = |fp16: bool| driver::ScratchShape {
+        n,
+        cap: p.rule.max_atoms().unwrap_or(n).min(MAX_ATOMS),
+        t,
+        nb,
+        g,
+        direct,
+        half,
+        fp16,
+        bf16: isa.bf16_filters(),
+        q8: half && table::int8_wanted(isa),
+    };
+    // Whether the later sweeps multiply in half precision depends on the table's values: the larger.
+    let scratch = driver::Scratch::bytes(shape(false)).max(if kernel == Kernel::Fp16 {
+        driver::Scratch::bytes(shape(true))
+    } else {
+        0
+    });
+    Ok(rows + solve + scratch * threads as u128)
+}
+
 /// Where a tile lies in the whole image, for [`reconstruct_tile`]: its top-left pixel `origin = (y, x)` and
 /// the size `image = (H, W)` of the whole image.
 ///

@@ -49,57 +49,16 @@ impl<'a> Problem<'a> {
         p: &PatchSparseParams,
         kernel: Kernel,
     ) -> Self {
-        let (t, h, w) = mask.dim();
+        let (t, _h, _w) = mask.dim();
         let n = m * m;
         let k = atoms.nrows();
         let nb = k.div_ceil(BK);
-        // Distinct temporal patterns, and never-open pixels.
-        let mut never_open: Option<NeverOpen> = None;
-        let mut ids: HashMap<Vec<u32>, u32> = HashMap::new();
-        let mut patterns: Vec<Vec<f32>> = Vec::new();
-        let mut pattern_of = vec![0u32; h * w];
-        let mut too_many = false;
-        let mut key = vec![0u32; t];
-        for y in 0..h {
-            for x in 0..w {
-                let mut open = false;
-                for ti in 0..t {
-                    let v = mask[[ti, y, x]];
-                    open |= v != 0.0;
-                    // +0.0 for -0.0 so that equal values share a key.
-                    key[ti] = (v + 0.0).to_bits();
-                }
-                if !open {
-                    match &mut never_open {
-                        Some(no) => no.count += 1,
-                        None => {
-                            never_open = Some(NeverOpen {
-                                count: 1,
-                                first: (y, x),
-                            })
-                        }
-                    }
-                }
-                if too_many {
-                    continue;
-                }
-                let id = match ids.get(&key) {
-                    Some(&id) => id,
-                    None => {
-                        let id = patterns.len() as u32;
-                        patterns.push(key.iter().map(|&b| f32::from_bits(b)).collect());
-                        ids.insert(key.clone(), id);
-                        id
-                    }
-                };
-                pattern_of[y * w + x] = id;
-                if patterns.len() > MAX_TABLE_PATTERNS
-                    || patterns.len() * n * nb * BK * 4 > MAX_TABLE_BYTES
-                {
-                    too_many = true;
-                }
-            }
-        }
+        let Patterns {
+            patterns,
+            mut pattern_of,
+            never_open,
+            too_many,
+        } = Patterns::scan(mask, n, nb);
         let atoms_std = atoms; // rows may be strided; index through the view
         let rows = if !too_many {
             let np = patterns.len();
@@ -133,10 +92,7 @@ impl<'a> Problem<'a> {
             let half = to_half(&table, n, Isa::of(kernel));
             let fp16 = !half.is_empty() && kernel == Kernel::Fp16 && fp16_allowed(&table, n, np);
             #[cfg(target_arch = "x86_64")]
-            let q8 = if !half.is_empty()
-                && Isa::of(kernel).bf16_filters()
-                && std::env::var_os("CODEDCAM_NO_INT8").is_none()
-            {
+            let q8 = if !half.is_empty() && int8_wanted(Isa::of(kernel)) {
                 super::kernels::int8::Q8Table::new(&table, n * np, nb)
             } else {
                 None
@@ -187,15 +143,133 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// What [`Problem::new`] finds in a mask: its distinct temporal patterns, each pixel's pattern (row-major
+/// `(H, W)`), the never-open pixels, and whether there are too many patterns for the gathered table (more
+/// than 96, or a table over 1 GiB), in which case the patterns stop being collected.
+pub(crate) struct Patterns {
+    pub(crate) patterns: Vec<Vec<f32>>,
+    pub(crate) pattern_of: Vec<u32>,
+    pub(crate) never_open: Option<NeverOpen>,
+    pub(crate) too_many: bool,
+}
+
+impl Patterns {
+    /// Scans `mask` for patches of `n` pixels and `nb` blocks of atoms.
+    pub(crate) fn scan(mask: ArrayView3<'_, f32>, n: usize, nb: usize) -> Patterns {
+        let (t, h, w) = mask.dim();
+        let mut never_open: Option<NeverOpen> = None;
+        let mut ids: HashMap<Vec<u32>, u32> = HashMap::new();
+        let mut patterns: Vec<Vec<f32>> = Vec::new();
+        let mut pattern_of = vec![0u32; h * w];
+        let mut too_many = false;
+        let mut key = vec![0u32; t];
+        for y in 0..h {
+            for x in 0..w {
+                let mut open = false;
+                for ti in 0..t {
+                    let v = mask[[ti, y, x]];
+                    open |= v != 0.0;
+                    // +0.0 for -0.0 so that equal values share a key.
+                    key[ti] = (v + 0.0).to_bits();
+                }
+                if !open {
+                    match &mut never_open {
+                        Some(no) => no.count += 1,
+                        None => {
+                            never_open = Some(NeverOpen {
+                                count: 1,
+                                first: (y, x),
+                            })
+                        }
+                    }
+                }
+                if too_many {
+                    continue;
+                }
+                let id = match ids.get(&key) {
+                    Some(&id) => id,
+                    None => {
+                        let id = patterns.len() as u32;
+                        patterns.push(key.iter().map(|&b| f32::from_bits(b)).collect());
+                        ids.insert(key.clone(), id);
+                        id
+                    }
+                };
+                pattern_of[y * w + x] = id;
+                if patterns.len() > MAX_TABLE_PATTERNS
+                    || patterns.len() * n * nb * BK * 4 > MAX_TABLE_BYTES
+                {
+                    too_many = true;
+                }
+            }
+        }
+        Patterns {
+            patterns,
+            pattern_of,
+            never_open,
+            too_many,
+        }
+    }
+}
+
+/// Whether the table gets a half-precision copy for `isa` (unless a value is too large for it): not with the
+/// portable kernel, nor with `CODEDCAM_NO_HALF` set, nor with the AVX2 filters for patches of more than
+/// 1000 pixels (their margins are argued for rows of at most 1000 values, patches up to 31 x 31).
+pub(crate) fn half_wanted(n: usize, isa: Isa) -> bool {
+    !(isa == Isa::Scalar
+        || std::env::var_os("CODEDCAM_NO_HALF").is_some()
+        || (isa.bf16_filters() && n > 1000))
+}
+
+/// Whether the AVX2 and VNNI filters also get the 8-bit table (unless `CODEDCAM_NO_INT8` is set).
+pub(crate) fn int8_wanted(isa: Isa) -> bool {
+    cfg!(target_arch = "x86_64")
+        && isa.bf16_filters()
+        && std::env::var_os("CODEDCAM_NO_INT8").is_none()
+}
+
+/// The most bytes [`Problem::new`] allocates for the rows of a `(T, H, W)` mask (`hw = H·W`) with `patterns`
+/// distinct temporal patterns (`None` when the direct path is taken), patches of `n` pixels, `nb` blocks of
+/// atoms and `isa` on `threads` threads: the table with its half-precision and 8-bit copies (where they may
+/// be built), each pixel's pattern and the block being built per thread; or the regrouped dictionary.
+pub(crate) fn rows_bytes(
+    (t, hw): (usize, usize),
+    patterns: Option<usize>,
+    n: usize,
+    nb: usize,
+    isa: Isa,
+    threads: usize,
+) -> u128 {
+    let (t, hw, n, nb) = (t as u128, hw as u128, n as u128, nb as u128);
+    let bk = BK as u128;
+    // A LineBuf holds one more cache line than its values.
+    let line = 64;
+    match patterns {
+        Some(np) => {
+            let np = np as u128;
+            let values = nb * n * np * bk;
+            let half = if half_wanted(n as usize, isa) {
+                2 * values + line
+            } else {
+                0
+            };
+            let q8 = if half > 0 && int8_wanted(isa) {
+                // The bytes, one scale per row, and each block's row maxima while they are taken.
+                values + line + 4 * n * np * (1 + nb)
+            } else {
+                0
+            };
+            4 * values + line + half + q8 + 4 * hw + threads as u128 * 4 * t * n * bk
+        }
+        None => 4 * nb * t * n * bk + line + 4 * hw,
+    }
+}
+
 /// The table (rows of `n` values per patch) in half precision for the filter of `isa`
 /// ([`super::kernels::to_half`]), or empty when no half-precision sweep is used (the portable kernel,
 /// `CODEDCAM_NO_HALF` set, a value too large, or with AVX2 patches of more than 1000 pixels).
 fn to_half(table: &[f32], n: usize, isa: Isa) -> LineBuf<u16> {
-    // The AVX2 filter's margins are argued for rows of at most 1000 values (patches up to 31 x 31).
-    if isa == Isa::Scalar
-        || std::env::var_os("CODEDCAM_NO_HALF").is_some()
-        || (isa.bf16_filters() && n > 1000)
-    {
+    if !half_wanted(n, isa) {
         return LineBuf::default();
     }
     // Every value must have a finite half-precision image, or the bounds are void; with AVX2 (bfloat16) the
