@@ -773,9 +773,10 @@ fn run_record(
 /// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each; three more with --report), the
 /// mask's operator, the dictionary with its per-mask tables, and each thread's patch scratch. When the
 /// solver runs OMP (`omp`, or `desci --warm-start omp`), the mask's operator is then built (the first check
-/// counts it) and the patch solver's own figure is checked too
+/// counts it) and the patch solver's own figure
 /// ([`working_set`](codedcam::solve::patch_sparse::working_set): the table over the mask's distinct
-/// temporal patterns with the filters' copies, or the regrouped dictionary, and each thread's scratch).
+/// temporal patterns with the filters' copies, or the regrouped dictionary, and each thread's scratch)
+/// replaces the tables and scratch of the first (`omp`) or is checked as well (`desci`).
 /// `held`: bytes held on top (a whole capture's images and videos).
 pub(super) fn estimate_memory(
     a: &ReconstructArgs,
@@ -798,18 +799,29 @@ pub(super) fn estimate_memory(
         dict.map_or(String::new(), |d| format!(" with {} atoms", d.len()))
     );
     let context = || format!("before reading on (--mask {})", a.mask.display());
-    let total = video * copies + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128 + held;
-    crate::budget::check(&what, total).with_context(context)?;
-    let Some((mask, options, solver)) = omp else {
-        return Ok(());
+    let generic =
+        video * copies + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128 + held;
+    let omp = omp
+        .filter(|&(_, options, solver)| {
+            solver == Solver::Omp
+                || (solver == Solver::Desci && options.warm_start == WarmStart::Omp)
+        })
+        .zip(dict);
+    let Some(((mask, options, solver), d)) = omp else {
+        return crate::budget::check(&what, generic).with_context(context);
     };
-    let runs_omp =
-        solver == Solver::Omp || (solver == Solver::Desci && options.warm_start == WarmStart::Omp);
-    let (Some(d), true) = (dict, runs_omp) else {
-        return Ok(());
+    // OMP alone takes what the patch solver counts (the generic figure, 16 bytes per dictionary value per
+    // thread, is far above it on many threads); DeSCI's warm start adds it to the rest of DeSCI. First what
+    // is held before the mask's operator is built (the operator is one of the video-sized copies).
+    let held_now = video * copies + bytes(&[atoms, dim], 4) + held;
+    let first = if solver == Solver::Omp {
+        held_now
+    } else {
+        generic
     };
+    crate::budget::check(&what, first).with_context(context)?;
     let op = mask.operator().context("--mask")?;
-    // Settings the solver refuses are reported by the solver, with their flags.
+    // Settings the solver refuses are reported by the solver, with their flags, before it allocates.
     let Ok(set) = codedcam::solve::patch_sparse::working_set(
         op.mask(),
         d.len(),
@@ -819,9 +831,13 @@ pub(super) fn estimate_memory(
     ) else {
         return Ok(());
     };
-    let omp_total =
-        video * copies + bytes(&[atoms, dim], 4) + set + (8u128 << 20) * threads as u128 + held;
-    crate::budget::check(&what, total.max(omp_total)).with_context(context)
+    let omp_total = held_now + set + (8u128 << 20) * threads as u128;
+    let total = if solver == Solver::Omp {
+        omp_total
+    } else {
+        generic.max(omp_total)
+    };
+    crate::budget::check(&what, total).with_context(context)
 }
 
 /// Parses `--schedule GREY:ITERATIONS,...`.
