@@ -433,13 +433,16 @@ pub fn reconstruct_atoms_into(
 /// ```
 /// use codedcam::solve::patch_sparse::{working_set, PatchSparseParams};
 /// let p = PatchSparseParams::default();
-/// // A single-bump mask (8 distinct patterns) and a random binary one (more than 96: no table).
+/// // A single-bump mask (8 distinct patterns: a table of 8·49 rows of K values) and one whose pixels take
+/// // 255 codes (more than 96 patterns: the dictionary regrouped, K·T·49 values).
 /// let bump = ndarray::Array3::from_shape_fn((8, 64, 64), |(t, y, x)| ((y * 5 + x * 3) % 8 == t) as u8 as f32);
-/// let random = ndarray::Array3::from_shape_fn((8, 64, 64), |(t, y, x)| ((y * 31 + x * 17 + t * 7) % 5 < 2) as u8 as f32);
+/// let many = ndarray::Array3::from_shape_fn((8, 64, 64), |(t, y, x)| {
+///     let code = ((y * 64 + x) * 37 + 11) % 255 + 1;
+///     ((code >> t) & 1) as f32
+/// });
 /// let a = working_set(bump.view(), 1000, 7, &p, 1).unwrap();
-/// let b = working_set(random.view(), 1000, 7, &p, 1).unwrap();
-/// assert!(a > 1000 * 49 * 8 * 4);
-/// assert!(b > 1000 * 8 * 49 * 4);
+/// let b = working_set(many.view(), 1000, 7, &p, 1).unwrap();
+/// assert!(a > 1000 * 8 * 49 * 4 && b > 1000 * 8 * 49 * 4);
 /// assert!(working_set(bump.view(), 1000, 7, &p, 4).unwrap() > a);
 /// assert!(working_set(bump.view(), 1000, 65, &p, 1).is_err());
 /// ```
