@@ -256,6 +256,37 @@ impl Pass<'_> {
         );
         (groups, nact)
     }
+
+    /// The walk of the 8-bit kernels over (block, active patch): per block `b`, its bytes (the next block
+    /// streamed towards the cache meanwhile, a share per patch); per active patch `ai` (patch `p`), its
+    /// norms prefetched two patches ahead, and `f(b, ai, p, block, words, offs, next_offs)` with the
+    /// patch's quantised residual words, its padded row offsets and the next patch's (its own for the
+    /// last), which the kernel prefetches a patch ahead.
+    #[inline(always)]
+    fn q8_pairs(
+        &self,
+        q: Q8Inputs<'_>,
+        sinvn: &[f32],
+        (groups, nact): (usize, usize),
+        mut f: impl FnMut(usize, usize, usize, &[u8], &[u32], &[u32], &[u32]),
+    ) {
+        let span = groups * GROUP;
+        for b in 0..self.nb {
+            let (qslice, mut stream) = NextBlock::new(q.q8, b, self.nb, self.bstride, nact);
+            for (ai, &p) in self.active.iter().enumerate() {
+                prefetch_norms(sinvn, b, self.g, self.active, ai);
+                stream.step();
+                let offs = &q.offs8[ai * span..(ai + 1) * span];
+                let next_offs = if ai + 1 < self.active.len() {
+                    &q.offs8[(ai + 1) * span..(ai + 2) * span]
+                } else {
+                    offs
+                };
+                let words = &q.rq[ai * groups..(ai + 1) * groups];
+                f(b, ai, p as usize, qslice, words, offs, next_offs);
+            }
+        }
+    }
 }
 
 impl Pass<'_> {
@@ -279,33 +310,19 @@ impl Pass<'_> {
         bup: &mut [f32],
         lb: &mut [f32],
     ) {
-        let Q8Inputs {
-            q8,
-            rq,
-            offs8,
-            meta,
-        } = q;
+        let meta = q.meta;
         let (groups, nact) = self.check_q8(q, sinvn, kap, bup);
         let ones = _mm256_set1_epi16(1);
-        for b in 0..self.nb {
-            let (qslice, mut stream) = NextBlock::new(q8, b, self.nb, self.bstride, nact);
-            for (ai, &p) in self.active.iter().enumerate() {
-                let p = p as usize;
-                prefetch_norms(sinvn, b, self.g, self.active, ai);
-                stream.step();
-                let span = groups * GROUP;
-                let offs = &offs8[ai * span..(ai + 1) * span];
-                let next_offs = if ai + 1 < self.active.len() {
-                    &offs8[(ai + 1) * span..(ai + 2) * span]
-                } else {
-                    offs
-                };
+        self.q8_pairs(
+            q,
+            sinvn,
+            (groups, nact),
+            |b, ai, p, qslice, words, offs, next_offs| {
                 let qp = qslice.as_ptr();
                 // SAFETY: every offset + BK is within the block (the caller's contract).
                 let half_row = |o: u32, h: usize| unsafe {
                     _mm256_loadu_si256(qp.add(o as usize + 32 * h) as *const __m256i)
                 };
-                let words = &rq[ai * groups..(ai + 1) * groups];
                 // Each lane starts at −128·Σr̂ (the table's offset), so that it ends at X = Σ r̂_j q_j.
                 let mut acc = [_mm256_set1_epi32(-meta[ai].corr); 8];
                 for ((&word, o), on) in words
@@ -374,8 +391,8 @@ impl Pass<'_> {
                         &mut lb[ai],
                     )
                 };
-            }
-        }
+            },
+        );
     }
 
     /// [`Pass::bounds_i8_avx2`] with AVX512-VNNI: from the same quantised residual, the same integer sums `X`
@@ -399,30 +416,16 @@ impl Pass<'_> {
         bup: &mut [f32],
         lb: &mut [f32],
     ) {
-        let Q8Inputs {
-            q8,
-            rq,
-            offs8,
-            meta,
-        } = q;
+        let meta = q.meta;
         let (groups, nact) = self.check_q8(q, sinvn, kap, bup);
-        for b in 0..self.nb {
-            let (qslice, mut stream) = NextBlock::new(q8, b, self.nb, self.bstride, nact);
-            for (ai, &p) in self.active.iter().enumerate() {
-                let p = p as usize;
-                prefetch_norms(sinvn, b, self.g, self.active, ai);
-                stream.step();
-                let span = groups * GROUP;
-                let offs = &offs8[ai * span..(ai + 1) * span];
-                let next_offs = if ai + 1 < self.active.len() {
-                    &offs8[(ai + 1) * span..(ai + 2) * span]
-                } else {
-                    offs
-                };
+        self.q8_pairs(
+            q,
+            sinvn,
+            (groups, nact),
+            |b, ai, p, qslice, words, offs, next_offs| {
                 let qp = qslice.as_ptr();
                 // SAFETY: every offset + BK is within the block (the caller's contract).
                 let row = |o: u32| unsafe { _mm512_loadu_si512(qp.add(o as usize) as *const _) };
-                let words = &rq[ai * groups..(ai + 1) * groups];
                 // One group of four rows into `acc`, and the next patch's rows of that group (one cache
                 // line each) prefetched, a patch ahead.
                 let group = |acc: &mut [__m512i; 4], gi: usize| {
@@ -469,8 +472,8 @@ impl Pass<'_> {
                         &mut lb[ai],
                     )
                 };
-            }
-        }
+            },
+        );
     }
 }
 
