@@ -776,7 +776,8 @@ fn run_record(
 /// counts it) and the patch solver's own figure
 /// ([`working_set`](codedcam::solve::patch_sparse::working_set): the table over the mask's distinct
 /// temporal patterns with the filters' copies, or the regrouped dictionary, and each thread's scratch)
-/// replaces the tables and scratch of the first (`omp`) or is checked as well (`desci`).
+/// replaces the tables and scratch of the first (`omp` on a grey capture) or is checked as well (`desci`,
+/// `--bayer`).
 /// `held`: bytes held on top (a whole capture's images and videos).
 pub(super) fn estimate_memory(
     a: &ReconstructArgs,
@@ -811,14 +812,12 @@ pub(super) fn estimate_memory(
         return crate::budget::check(&what, generic).with_context(context);
     };
     // OMP alone takes what the patch solver counts (the generic figure, 16 bytes per dictionary value per
-    // thread, is far above it on many threads); DeSCI's warm start adds it to the rest of DeSCI. First what
-    // is held before the mask's operator is built (the operator is one of the video-sized copies).
+    // thread, is far above it on many threads); DeSCI's warm start adds it to the rest of DeSCI, and a colour
+    // capture (--bayer) solves each channel through its own mask. First what is held before the mask's
+    // operator is built (the operator is one of the video-sized copies).
+    let exact = solver == Solver::Omp && a.bayer.is_none();
     let held_now = video * copies + bytes(&[atoms, dim], 4) + held;
-    let first = if solver == Solver::Omp {
-        held_now
-    } else {
-        generic
-    };
+    let first = if exact { held_now } else { generic };
     crate::budget::check(&what, first).with_context(context)?;
     let op = mask.operator().context("--mask")?;
     // Settings the solver refuses are reported by the solver, with their flags, before it allocates.
@@ -832,7 +831,7 @@ pub(super) fn estimate_memory(
         return Ok(());
     };
     let omp_total = held_now + set + (8u128 << 20) * threads as u128;
-    let total = if solver == Solver::Omp {
+    let total = if exact {
         omp_total
     } else {
         generic.max(omp_total)
