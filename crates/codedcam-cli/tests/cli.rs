@@ -469,3 +469,56 @@ fn simulate_stack_of_a_long_video_is_the_capture_of_each_group_of_t_frames() {
     assert_error(&o, &["--stack", "only 43 frames"]);
     assert!(!refused.exists());
 }
+
+#[test]
+fn bench_reconstruct_compares_kernels_in_one_run_and_checks_their_outputs() {
+    use codedcam::cpu::Kernel;
+    let best = Kernel::best().to_string();
+    let list = format!("portable,{best}");
+    let small = [
+        "bench",
+        "reconstruct",
+        "--width",
+        "24",
+        "--height",
+        "20",
+        "--frames",
+        "8",
+        "--atoms",
+        "100",
+        "--bump",
+        "2",
+        "--no-peak",
+        "--threads",
+        "2",
+    ];
+    let mut args = small.to_vec();
+    args.extend_from_slice(&["--kernels", &list, "--rounds", "2"]);
+    let o = codedcam(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    for round in 1..=2 {
+        for k in ["portable", best.as_str()] {
+            assert!(out.contains(&format!("round {round}, {k}: ")), "{out}");
+        }
+    }
+    assert!(out.contains("  portable: best "), "{out}");
+    assert!(out.contains(&format!("  {best}: best ")), "{out}");
+    assert!(out.contains("1.00x the portable kernel's median"), "{out}");
+    assert!(
+        out.contains("outputs: bitwise equal across kernels and rounds"),
+        "{out}"
+    );
+    let mut zero = small.to_vec();
+    zero.extend_from_slice(&["--rounds", "0"]);
+    assert_error(&codedcam(&zero), &["--rounds", "1..=1000"]);
+    let mut bad = small.to_vec();
+    bad.extend_from_slice(&["--kernels", "portable,sse"]);
+    assert_error(&codedcam(&bad), &["--kernels", "sse"]);
+    if let Some(k) = Kernel::ALL.into_iter().find(|k| !k.is_supported()) {
+        let name = k.to_string();
+        let mut missing = small.to_vec();
+        missing.extend_from_slice(&["--kernels", &name]);
+        assert_error(&codedcam(&missing), &["--kernels", "cannot run", &name]);
+    }
+}

@@ -57,6 +57,14 @@ pub struct ReconstructBench {
     /// Skip the FMA-peak probe (run before and after the reconstruction, about 1 s each)
     #[arg(long)]
     no_peak: bool,
+    /// Compare kernels in one run, e.g. `avx512,vnni`: each round runs them one after the other on the same
+    /// case, and the summary gives each one's best and median time and its ratio to the first's median (on
+    /// a noisy machine, the way to see a few per cent) [default: the selected kernel]
+    #[arg(long, value_name = "LIST")]
+    kernels: Option<String>,
+    /// Rounds of the comparison (1 to 1000)
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    rounds: usize,
 }
 
 #[derive(Debug, Args)]
@@ -139,6 +147,9 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 (case.frames, case.height, case.width),
                 8,
             )?;
+            if a.kernels.is_some() || a.rounds != 1 {
+                return compare(&a, case);
+            }
             let (r, info, peaks, cpu) =
                 with_threads(crate::budget::threads(a.threads)?, || -> Result<_> {
                     let threads = current_threads();
@@ -235,5 +246,96 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             )?;
         }
     }
+    Ok(())
+}
+
+/// `bench reconstruct --kernels LIST --rounds N`: the kernels one after the other in each round, each run's
+/// time, then per kernel the best and median times, the median's share of the FMA peak (probed before and
+/// after) and its ratio to the first kernel's median; the outputs must be bitwise equal throughout.
+fn compare(a: &ReconstructBench, case: BenchCase) -> Result<()> {
+    use codedcam::cpu::Kernel;
+    if !(1..=1000).contains(&a.rounds) {
+        anyhow::bail!("--rounds must be in 1..=1000, got {}", a.rounds);
+    }
+    let kernels = match &a.kernels {
+        Some(list) => Kernel::parse_list(list).context("--kernels")?,
+        None => vec![Kernel::select(None).context("--kernels")?],
+    };
+    if let Some(k) = kernels.iter().find(|k| !k.is_supported()) {
+        anyhow::bail!(
+            "--kernels: this processor cannot run the {k} kernel (it runs: {})",
+            Kernel::supported()
+                .iter()
+                .map(|k| k.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let no_peak = a.no_peak;
+    let (times, checksums, peak, threads, flops) =
+        with_threads(crate::budget::threads(a.threads)?, || -> Result<_> {
+            let threads = current_threads();
+            let probe = || (!no_peak).then(|| fma_peak(threads, Duration::from_millis(700)));
+            let before = probe();
+            let mut times = vec![Vec::new(); kernels.len()];
+            let mut checksums = Vec::new();
+            let mut flops = 0.0;
+            outln!("{}", machine_line())?;
+            for round in 1..=a.rounds {
+                for (i, &k) in kernels.iter().enumerate() {
+                    let mut c = case.clone();
+                    c.params.kernel = Some(k);
+                    let (r, _) =
+                        reconstruct_case(&c, None).context("running the benchmark case")?;
+                    outln!(
+                        "  round {round}, {k}: {:.2} s ({:.1} GFLOP/s effective)",
+                        r.seconds,
+                        r.gflops
+                    )?;
+                    times[i].push(r.seconds);
+                    checksums.push(r.checksum);
+                    flops = r.correlation_flops;
+                }
+            }
+            let peak = before.zip(probe()).map(|(b, a)| b.gflops.max(a.gflops));
+            Ok((times, checksums, peak, threads, flops))
+        })
+        .context("--threads")??;
+    let median = |v: &[f64]| {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        s[(s.len() - 1) / 2]
+    };
+    let base = median(&times[0]);
+    outln!(
+        "reconstruct {}x{} T={} K={} on {threads} threads, {} rounds:",
+        case.width,
+        case.height,
+        case.frames,
+        case.atoms,
+        a.rounds
+    )?;
+    for (k, t) in kernels.iter().zip(&times) {
+        let best = t.iter().copied().fold(f64::INFINITY, f64::min);
+        let med = median(t);
+        let rate = flops / med / 1e9;
+        outln!(
+            "  {k}: best {best:.2} s, median {med:.2} s = {rate:.1} GFLOP/s effective{}; {:.2}x the {} \
+             kernel's median",
+            peak.map_or(String::new(), |p| format!(
+                " = {:.1} % of the FMA peak measured in this run ({p:.1} GFLOP/s)",
+                100.0 * rate / p
+            )),
+            base / med,
+            kernels[0],
+        )?;
+    }
+    if checksums.iter().any(|&c| c != checksums[0]) {
+        anyhow::bail!(
+            "the kernels' reconstructions differ (checksums {checksums:x?}): every kernel must select the \
+             same atoms; please report this"
+        );
+    }
+    outln!("  outputs: bitwise equal across kernels and rounds")?;
     Ok(())
 }

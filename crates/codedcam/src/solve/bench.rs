@@ -152,7 +152,8 @@ pub fn random_dictionary(k: usize, t: usize, m: usize, seed: u64) -> Result<Dict
 ///
 /// ```
 /// # let r = codedcam::solve::bench::BenchReport { patches: 10, seconds: 2.0, patches_per_second: 5.0,
-/// #     gflops: 1.0, fraction_of_peak: 0.01, setup_seconds: 0.1, mean_atoms: 10.0, correlation_flops: 2e9 };
+/// #     gflops: 1.0, fraction_of_peak: 0.01, setup_seconds: 0.1, mean_atoms: 10.0, correlation_flops: 2e9,
+/// #     checksum: 0 };
 /// assert_eq!(r.patches_per_second, r.patches as f64 / r.seconds);
 /// ```
 #[derive(Debug, Clone, PartialEq)]
@@ -173,6 +174,9 @@ pub struct BenchReport {
     pub gflops: f64,
     /// `gflops / REFERENCE_PEAK_GFLOPS`.
     pub fraction_of_peak: f64,
+    /// FNV-1a hash of the reconstructed video's f32 bits (in standard order): equal for runs whose outputs
+    /// are bitwise equal, as every kernel's are.
+    pub checksum: u64,
 }
 
 /// Builds `case` and reconstructs it, timing the reconstruction.
@@ -182,6 +186,10 @@ pub struct BenchReport {
 ///     ..codedcam::solve::bench::BenchCase::quick() };
 /// let (r, _info) = codedcam::solve::bench::reconstruct_case(&c, None).unwrap();
 /// assert_eq!(r.patches, 100);
+/// // The portable kernel reconstructs the same bits.
+/// let mut p = c.clone();
+/// p.params.kernel = Some(codedcam::cpu::Kernel::Portable);
+/// assert_eq!(codedcam::solve::bench::reconstruct_case(&p, None).unwrap().0.checksum, r.checksum);
 /// ```
 pub fn reconstruct_case(
     case: &BenchCase,
@@ -191,9 +199,12 @@ pub fn reconstruct_case(
     let (mask, dict, coded) = case.build()?;
     let op = CodedExposure::new(mask)?;
     let setup = t0.elapsed().as_secs_f64();
-    let (_video, info) =
+    let (video, info) =
         patch_sparse::reconstruct(&op, coded.view(), &dict, &case.params, observer)?;
     let seconds = info.elapsed.as_secs_f64();
+    let checksum = video.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, v| {
+        (h ^ v.to_bits() as u64).wrapping_mul(0x0100_0000_01b3)
+    });
     let gflops = info.correlation_flops / seconds / 1e9;
     Ok((
         BenchReport {
@@ -205,6 +216,7 @@ pub fn reconstruct_case(
             correlation_flops: info.correlation_flops,
             gflops,
             fraction_of_peak: gflops / REFERENCE_PEAK_GFLOPS,
+            checksum,
         },
         info,
     ))
