@@ -766,7 +766,8 @@ pub(crate) struct Scratch {
     direct: LineBuf<f32>,
 }
 
-/// Which of [`Scratch`]'s buffers a problem needs, for [`Scratch::bytes`].
+/// Which of [`Scratch`]'s buffers a problem needs: [`Scratch::new`] allocates them and [`Scratch::bytes`]
+/// counts them.
 #[derive(Clone, Copy)]
 pub(crate) struct ScratchShape {
     /// Pixels per patch, atoms per patch at most, sub-frames, blocks of atoms, patches solved together.
@@ -832,16 +833,48 @@ impl Scratch {
         per_patch + pick(direct, nb * n * bk * 4 + line)
     }
 
+    /// Which buffers the problem `pb` needs, with `g` patches solved together.
+    fn shape(pb: &Problem<'_>, g: usize) -> ScratchShape {
+        let (direct, half, fp16, q8) = match &pb.rows {
+            Rows::Direct { .. } => (true, false, false, false),
+            Rows::Table {
+                half,
+                fp16,
+                #[cfg(target_arch = "x86_64")]
+                q8,
+                ..
+            } => {
+                #[cfg(target_arch = "x86_64")]
+                let q8 = q8.is_some();
+                #[cfg(not(target_arch = "x86_64"))]
+                let q8 = false;
+                (false, !half.is_empty(), *fp16, q8)
+            }
+        };
+        ScratchShape {
+            n: pb.n,
+            cap: pb.sparsity,
+            t: pb.mask.dim().0,
+            nb: pb.nb,
+            g,
+            direct,
+            half,
+            fp16,
+            bf16: pb.isa.bf16_filters(),
+            q8,
+        }
+    }
+
     fn new(pb: &Problem<'_>, g: usize) -> Self {
-        let n = pb.n;
-        let cap = pb.sparsity;
-        let t = pb.mask.dim().0;
-        let direct = match pb.rows {
-            Rows::Direct { .. } => LineBuf::<f32>::zeroed(pb.nb * n * BK),
-            Rows::Table { .. } => LineBuf::default(),
+        let sh = Scratch::shape(pb, g);
+        let (n, cap, t, nb) = (sh.n, sh.cap, sh.t, sh.nb);
+        let direct = if sh.direct {
+            LineBuf::<f32>::zeroed(nb * n * BK)
+        } else {
+            LineBuf::default()
         };
         #[cfg(target_arch = "x86_64")]
-        let q8 = matches!(pb.rows, Rows::Table { q8: Some(_), .. });
+        let q8 = sh.q8;
         Scratch {
             offs: vec![0; g * n],
             y: vec![0.0; g * n],
@@ -849,7 +882,7 @@ impl Scratch {
             r16: vec![0; g * n],
             offs_act: vec![0; g * n],
             acc16: vec![Acc16([0; BK]); g],
-            bup: vec![0.0; g * pb.nb * QUARTERS],
+            bup: vec![0.0; g * nb * QUARTERS],
             lb: vec![0.0; g],
             eps: vec![0.0; g],
             rnorm: vec![0.0; g],
@@ -862,39 +895,29 @@ impl Scratch {
             chol: vec![0.0; g * cap * cap],
             gamma: vec![0.0; cap],
             best: vec![(0.0, u32::MAX); g],
-            invn: LineBuf::<f32>::zeroed(g * pb.nb * BK),
-            sinvn: match pb.rows {
-                Rows::Table {
-                    ref half,
-                    fp16: false,
-                    ..
-                } if !half.is_empty() => LineBuf::<f32>::zeroed(g * pb.nb * BK),
-                _ => LineBuf::default(),
+            invn: LineBuf::<f32>::zeroed(g * nb * BK),
+            sinvn: if sh.half && !sh.fp16 {
+                LineBuf::<f32>::zeroed(g * nb * BK)
+            } else {
+                LineBuf::default()
             },
-            kap: match pb.rows {
-                Rows::Table {
-                    ref half,
-                    fp16: false,
-                    ..
-                } if !half.is_empty() && pb.isa.bf16_filters() => vec![0f32; g * pb.nb * QUARTERS],
-                _ => Vec::new(),
+            kap: if sh.half && !sh.fp16 && sh.bf16 {
+                vec![0f32; g * nb * QUARTERS]
+            } else {
+                Vec::new()
             },
-            sinv16: match pb.rows {
-                Rows::Table {
-                    ref half,
-                    fp16: true,
-                    ..
-                } if !half.is_empty() => LineBuf::<u16>::zeroed(g * pb.nb * BK),
-                _ => LineBuf::default(),
+            sinv16: if sh.half && sh.fp16 {
+                LineBuf::<u16>::zeroed(g * nb * BK)
+            } else {
+                LineBuf::default()
             },
             rn: vec![0.0; g],
             out16: vec![0; g.next_multiple_of(16)],
             out32: vec![0.0; g.next_multiple_of(16)],
-            smax: match pb.rows {
-                Rows::Table { ref half, .. } if !half.is_empty() && !pb.isa.bf16_filters() => {
-                    vec![0f32; g * pb.nb]
-                }
-                _ => Vec::new(),
+            smax: if sh.half && !sh.bf16 {
+                vec![0f32; g * nb]
+            } else {
+                Vec::new()
             },
             #[cfg(target_arch = "x86_64")]
             rq8: if q8 {
