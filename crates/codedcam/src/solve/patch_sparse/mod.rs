@@ -456,21 +456,13 @@ pub fn working_set(
     let params = params.validate()?;
     let p = params.params();
     let (t, h, w) = mask.dim();
-    if patch == 0 || patch > h || patch > w {
+    if patch == 0 {
         return Err(Error::param(
             "patch",
-            format!(
-                "the patch size {patch} must be in 1..={} (the image is {h} x {w})",
-                h.min(w)
-            ),
+            "the patch size must be positive, got 0",
         ));
     }
-    if p.stride > patch {
-        return Err(Error::param(
-            "stride",
-            format!("must be in 1..={patch} (the patch size), got {}", p.stride),
-        ));
-    }
+    check_patches(patch, p.stride, (h, w))?;
     let grid = PatchGrid::new(h, w, patch, p.stride)?;
     let kernel = Kernel::select(p.kernel)?;
     let isa = kernels::Isa::of(kernel);
@@ -587,6 +579,26 @@ pub fn reconstruct_tile(
     Ok((out, info))
 }
 
+/// The patches' settings against the image: a stride of at most the patch size (so that patches cover the
+/// image) and a patch no larger than the image.
+fn check_patches(patch: usize, stride: usize, (h, w): (usize, usize)) -> Result<()> {
+    if stride > patch {
+        return Err(Error::param(
+            "stride",
+            format!(
+                "must be in 1..={patch} (the patch size) so that patches cover the image, got {stride}"
+            ),
+        ));
+    }
+    if patch > h || patch > w {
+        return Err(Error::param(
+            "patch",
+            format!("the patch size {patch} is larger than the image ({h} x {w})"),
+        ));
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run_atoms(
     op: &CodedExposure,
@@ -630,21 +642,7 @@ fn run_atoms(
     }
     check_shape("coded image vs mask (H, W)", &[h, w], coded.shape())?;
     check_shape("output video vs mask", mask.shape(), out.shape())?;
-    if p.stride > patch {
-        return Err(Error::param(
-            "stride",
-            format!(
-                "must be in 1..={patch} (the patch size) so that patches cover the image, got {}",
-                p.stride
-            ),
-        ));
-    }
-    if patch > h || patch > w {
-        return Err(Error::param(
-            "patch",
-            format!("the patch size {patch} is larger than the image ({h} x {w})"),
-        ));
-    }
+    check_patches(patch, p.stride, (h, w))?;
     check_finite("coded image", coded)?;
     check_finite("dictionary", atoms)?;
     let grid = match tile {

@@ -49,7 +49,7 @@ impl<'a> Problem<'a> {
         p: &PatchSparseParams,
         kernel: Kernel,
     ) -> Self {
-        let (t, _h, _w) = mask.dim();
+        let t = mask.dim().0;
         let n = m * m;
         let k = atoms.nrows();
         let nb = k.div_ceil(BK);
