@@ -1336,6 +1336,25 @@ fn omp_budgets_the_table_of_a_mask_with_many_temporal_patterns() {
         } else {
             assert_budget_refusal(&o, &["--max-memory", "4000 atoms", "--mask"]);
             assert!(!out.exists());
+            // pnp-dict builds the same table for its OMP warm start.
+            let o = codedcam(&[
+                "--max-memory",
+                "100M",
+                "reconstruct",
+                p(&coded),
+                "--mask",
+                p(&mask),
+                "--dict",
+                p(&dict),
+                "--threads",
+                "1",
+                "--solver",
+                "pnp-dict",
+                "-o",
+                p(&out),
+            ]);
+            assert_budget_refusal(&o, &["--max-memory", "4000 atoms", "--mask"]);
+            assert!(!out.exists());
         }
     }
 }

@@ -469,7 +469,7 @@ pub fn run(a: ReconstructArgs) -> Result<()> {
         dict.as_ref(),
         threads,
         0,
-        Some((&mask, &options, solver)),
+        (&mask, &options, solver),
     )?;
     if matches!(
         solver,
@@ -772,12 +772,12 @@ fn run_record(
 /// The working set of a reconstruction, checked against the memory budget before it starts: the estimate,
 /// its overlap weights and the clipped copy for PNG frames (T·H·W f32 each; three more with --report), the
 /// mask's operator, the dictionary with its per-mask tables, and each thread's patch scratch. When the
-/// solver runs OMP (`omp`, or `desci --warm-start omp`), the mask's operator is then built (the first check
-/// counts it) and the patch solver's own figure
+/// solver runs OMP (`omp`, and the OMP warm start of `pnp-dict` and `desci --warm-start omp`), the mask's
+/// operator is then built (the first check counts it) and the patch solver's own figure
 /// ([`working_set`](codedcam::solve::patch_sparse::working_set): the table over the mask's distinct
 /// temporal patterns with the filters' copies, or the regrouped dictionary, and each thread's scratch)
-/// replaces the tables and scratch of the first (`omp` on a grey capture) or is checked as well (`desci`,
-/// `--bayer`).
+/// replaces the tables and scratch of the first (`omp` on a grey capture) or is checked as well (the warm
+/// starts, `--bayer`). `omp`: the mask, the solver's options and the solver.
 /// `held`: bytes held on top (a whole capture's images and videos).
 pub(super) fn estimate_memory(
     a: &ReconstructArgs,
@@ -785,7 +785,7 @@ pub(super) fn estimate_memory(
     dict: Option<&codedcam::dict::Dictionary>,
     threads: Option<usize>,
     held: u128,
-    omp: Option<(&codedcam::sensing::Mask, &SolverOptions, Solver)>,
+    omp: (&codedcam::sensing::Mask, &SolverOptions, Solver),
 ) -> Result<()> {
     use crate::budget::bytes;
     let video = bytes(&[t, h, w], 4);
@@ -802,19 +802,16 @@ pub(super) fn estimate_memory(
     let context = || format!("before reading on (--mask {})", a.mask.display());
     let generic =
         video * copies + bytes(&[atoms, dim], 4 * 3) + per_thread * threads as u128 + held;
-    let omp = omp
-        .filter(|&(_, options, solver)| {
-            solver == Solver::Omp
-                || (solver == Solver::Desci && options.warm_start == WarmStart::Omp)
-        })
-        .zip(dict);
-    let Some(((mask, options, solver), d)) = omp else {
+    let (mask, options, solver) = omp;
+    // Every solver with a dictionary runs the patch solver (OMP itself, or as the warm start of pnp-dict
+    // and desci --warm-start omp).
+    let Some(d) = dict.filter(|_| options.needs_dictionary(solver)) else {
         return crate::budget::check(&what, generic).with_context(context);
     };
     // OMP alone takes what the patch solver counts (the generic figure, 16 bytes per dictionary value per
-    // thread, is far above it on many threads); DeSCI's warm start adds it to the rest of DeSCI, and a colour
-    // capture (--bayer) solves each channel through its own mask. First what is held before the mask's
-    // operator is built (the operator is one of the video-sized copies).
+    // thread, is far above it on many threads); the warm starts add it to the rest of their solver, and a
+    // colour capture (--bayer) solves each channel through its own mask. First what is held before the
+    // mask's operator is built (the operator is one of the video-sized copies).
     let exact = solver == Solver::Omp && a.bayer.is_none();
     let held_now = video * copies + bytes(&[atoms, dim], 4) + held;
     let first = if exact { held_now } else { generic };

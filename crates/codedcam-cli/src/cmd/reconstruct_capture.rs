@@ -330,7 +330,7 @@ pub fn run(a: &ReconstructArgs, capture: Capture, setup: Setup) -> Result<()> {
         setup.dict.as_ref(),
         setup.threads,
         held,
-        Some((&setup.mask, &setup.options, setup.solver)),
+        (&setup.mask, &setup.options, setup.solver),
     )?;
     if !matches!(
         setup.solver,
