@@ -519,6 +519,9 @@ fn bench_reconstruct_compares_kernels_in_one_run_and_checks_their_outputs() {
         let name = k.to_string();
         let mut missing = small.to_vec();
         missing.extend_from_slice(&["--kernels", &name]);
-        assert_error(&codedcam(&missing), &["--kernels", "cannot run", &name]);
+        assert_error(
+            &codedcam(&missing),
+            &["--kernels", "which this processor lacks", &name],
+        );
     }
 }

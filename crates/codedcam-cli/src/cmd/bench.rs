@@ -261,15 +261,8 @@ fn compare(a: &ReconstructBench, case: BenchCase) -> Result<()> {
         Some(list) => Kernel::parse_list(list).context("--kernels")?,
         None => vec![Kernel::select(None).context("--kernels")?],
     };
-    if let Some(k) = kernels.iter().find(|k| !k.is_supported()) {
-        anyhow::bail!(
-            "--kernels: this processor cannot run the {k} kernel (it runs: {})",
-            Kernel::supported()
-                .iter()
-                .map(|k| k.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+    for &k in &kernels {
+        Kernel::select(Some(k)).context("--kernels")?;
     }
     let no_peak = a.no_peak;
     let (times, checksums, peak, threads, flops) =
